@@ -4,6 +4,9 @@
 //! traction power network ([`powerflow`]) -> outputs ([`report`]). The `railflow` binary is
 //! a thin command-line layer over this library.
 
+// `!(x > y)` is how validation rejects NaN along with out-of-range values.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod dynamics;
 pub mod input;
 pub mod model;

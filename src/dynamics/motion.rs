@@ -1,0 +1,721 @@
+//! One train's motion between two stops: the driver's strategy (accelerate, hold the limit,
+//! coast, brake to a target) and an event-driven integrator.
+//!
+//! The state (chainage, speed and the energy integrals) is advanced with classical RK4. Every
+//! change of force law is an event located by root finding and the step is split there:
+//! mode changes, reaching a speed limit, profile breakpoints (gradient, curve, limit), speed
+//! kinks of the effort curves, the end of the brake build-up, and the stop itself. Between
+//! events the right-hand side is smooth, so results converge as O(h^4) in the step.
+
+use super::params::TrainParams;
+use super::track::TrackLookup;
+use serde::Serialize;
+
+/// What the driver is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Full tractive effort.
+    Accelerate,
+    /// Holding the speed limit (traction or electric brake as needed).
+    Cruise,
+    /// No traction, no brake.
+    Coast,
+    /// Braking towards a target (a stop or a lower limit ahead).
+    Brake,
+    /// At rest at the stopping point.
+    Stopped,
+}
+
+impl Mode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Accelerate => "accelerate",
+            Mode::Cruise => "cruise",
+            Mode::Coast => "coast",
+            Mode::Brake => "brake",
+            Mode::Stopped => "stopped",
+        }
+    }
+}
+
+/// How to drive one run from standstill to a stop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DrivingPlan {
+    /// Where the front of the train stops (m).
+    pub stop_m: f64,
+    /// Chainage from which the driver coasts instead of holding the limit (m).
+    pub coast_from_m: Option<f64>,
+    /// While coasting, re-apply traction below this speed (m/s), up to the limit, then
+    /// coast again (coast/remotor cycling).
+    pub remotor_below_ms: f64,
+}
+
+/// Forces on the train at one instant (N), all non-negative except gradient resistance.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Forces {
+    pub traction_n: f64,
+    pub electric_brake_n: f64,
+    pub friction_brake_n: f64,
+    pub running_resistance_n: f64,
+    pub curve_resistance_n: f64,
+    /// Positive uphill, negative downhill.
+    pub gradient_resistance_n: f64,
+}
+
+impl Forces {
+    pub fn resistance_n(&self) -> f64 {
+        self.running_resistance_n + self.curve_resistance_n + self.gradient_resistance_n
+    }
+    pub fn net_n(&self) -> f64 {
+        self.traction_n - self.electric_brake_n - self.friction_brake_n - self.resistance_n()
+    }
+}
+
+/// Energy integrals over a run (J). Wheel quantities are mechanical; electrical ones are
+/// at the pantograph.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct EnergyTotals {
+    pub traction_wheel_j: f64,
+    pub electric_brake_wheel_j: f64,
+    pub friction_brake_wheel_j: f64,
+    pub running_resistance_j: f64,
+    pub curve_resistance_j: f64,
+    pub gradient_resistance_j: f64,
+    /// Electrical energy drawn from the line (motoring plus auxiliaries).
+    pub pantograph_drawn_j: f64,
+    /// Electrical energy fed back to the line (regeneration net of auxiliaries).
+    pub pantograph_returned_j: f64,
+}
+
+const N_STATE: usize = 10;
+type State = [f64; N_STATE];
+
+impl EnergyTotals {
+    fn from_state(y: &State) -> Self {
+        Self {
+            traction_wheel_j: y[2],
+            electric_brake_wheel_j: y[3],
+            friction_brake_wheel_j: y[4],
+            running_resistance_j: y[5],
+            curve_resistance_j: y[6],
+            gradient_resistance_j: y[7],
+            pantograph_drawn_j: y[8],
+            pantograph_returned_j: y[9],
+        }
+    }
+}
+
+/// Braking distance from `v0` to `vt` (m/s) when the brake command rises linearly from
+/// zero to `decel` (m/s^2) in `build_up_s` and holds, and the train meanwhile decelerates
+/// at least at its natural rate `natural_decel` (resistance only). Piecewise closed form
+/// of v = v0 - a0 t - j t^2 / 2, s = v0 t - a0 t^2 / 2 - j t^3 / 6.
+pub fn braking_distance_m(
+    v0: f64,
+    vt: f64,
+    natural_decel: f64,
+    decel: f64,
+    build_up_s: f64,
+) -> f64 {
+    let dv = v0 - vt;
+    if dv <= 0.0 {
+        return 0.0;
+    }
+    if build_up_s <= 0.0 {
+        return (v0 * v0 - vt * vt) / (2.0 * decel);
+    }
+    let a0 = natural_decel.clamp(0.0, decel);
+    let jerk = decel / build_up_s;
+    // Phase 1: the command is still below the natural deceleration: coast at a0.
+    let t1 = a0 / jerk;
+    if a0 > 0.0 && a0 * t1 >= dv {
+        let t = dv / a0;
+        return v0 * t - a0 * t * t / 2.0;
+    }
+    let d1 = v0 * t1 - a0 * t1 * t1 / 2.0;
+    let v1 = v0 - a0 * t1;
+    // Phase 2: deceleration rises from a0 to `decel` at the jerk.
+    let t2 = (decel - a0) / jerk;
+    let dv2 = a0 * t2 + jerk * t2 * t2 / 2.0;
+    if v1 - dv2 <= vt {
+        let t = (-a0 + (a0 * a0 + 2.0 * jerk * (v1 - vt)).sqrt()) / jerk;
+        return d1 + v1 * t - a0 * t * t / 2.0 - jerk * t.powi(3) / 6.0;
+    }
+    let d2 = v1 * t2 - a0 * t2 * t2 / 2.0 - jerk * t2.powi(3) / 6.0;
+    let v2 = v1 - dv2;
+    // Phase 3: constant service deceleration.
+    d1 + d2 + (v2 * v2 - vt * vt) / (2.0 * decel)
+}
+
+/// A point the train must pass at no more than `speed_ms` (a stop has speed 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Target {
+    pos_m: f64,
+    speed_ms: f64,
+}
+
+/// Track properties under the train's front, frozen for one substep: substeps end at
+/// profile breakpoints, so an RK4 stage that lands exactly on the next breakpoint must
+/// still use this segment's law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Segment {
+    gradient_per_mille: f64,
+    radius_m: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Control {
+    Traction,
+    Hold,
+    Coast,
+    /// Brake command rising from zero at `started_s` (absolute time).
+    BrakeBuildUp {
+        started_s: f64,
+    },
+    /// Brake to a deceleration computed at the start of the substep.
+    BrakeTo {
+        decel: f64,
+    },
+    Stopped,
+}
+
+/// Thresholds fixed at the start of a substep; an event fires when any function of them
+/// turns non-negative.
+#[derive(Debug, Clone, Copy)]
+struct Events {
+    next_breakpoint_m: f64,
+    coast_from_m: f64,
+    kink_above_ms: f64,
+    kink_below_ms: f64,
+    /// Speed to reach from below (speed limit) or -inf.
+    rise_to_ms: f64,
+    /// Speed to reach from above (brake target, remotor speed) or -inf.
+    fall_to_ms: f64,
+    /// Time at which the brake build-up ends, or +inf.
+    build_up_end_s: f64,
+    watch_brake_onset: bool,
+}
+
+/// The motion of one train over one run; advance it with [`TrainMotion::advance`].
+#[derive(Debug, Clone)]
+pub struct TrainMotion<'a> {
+    params: &'a TrainParams,
+    track: &'a TrackLookup,
+    plan: DrivingPlan,
+    breakpoints: Vec<f64>,
+    speed_kinks: Vec<f64>,
+    targets: Vec<Target>,
+    time_s: f64,
+    y: State,
+    mode: Mode,
+    /// Active braking: when it started and the index of the target braked for.
+    braking: Option<(f64, usize)>,
+    coasting: bool,
+    remotoring: bool,
+    control: Control,
+    stopped_at_s: Option<f64>,
+}
+
+/// Root-finding tolerance for event times (s).
+const EVENT_TIME_TOL_S: f64 = 1e-10;
+/// Speeds within this of a threshold count as reached (m/s).
+const SPEED_TOL_MS: f64 = 1e-9;
+
+impl<'a> TrainMotion<'a> {
+    /// A train at rest with its front at `start_m`, at time `start_s`.
+    pub fn new(
+        params: &'a TrainParams,
+        track: &'a TrackLookup,
+        start_m: f64,
+        start_s: f64,
+        plan: DrivingPlan,
+    ) -> Self {
+        let mut targets: Vec<Target> = track
+            .speed_drops_ms(start_m, plan.stop_m)
+            .into_iter()
+            .map(|(pos_m, speed_ms)| Target { pos_m, speed_ms })
+            .collect();
+        targets.push(Target {
+            pos_m: plan.stop_m,
+            speed_ms: 0.0,
+        });
+        let mut y = [0.0; N_STATE];
+        y[0] = start_m;
+        let mut motion = Self {
+            params,
+            track,
+            breakpoints: track.breakpoints(params.length_m),
+            speed_kinks: params.speed_kinks_ms(),
+            targets,
+            plan,
+            time_s: start_s,
+            y,
+            mode: Mode::Accelerate,
+            braking: None,
+            coasting: false,
+            remotoring: false,
+            control: Control::Traction,
+            stopped_at_s: None,
+        };
+        motion.decide();
+        motion
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+    pub fn pos_m(&self) -> f64 {
+        self.y[0]
+    }
+    pub fn speed_ms(&self) -> f64 {
+        self.y[1]
+    }
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+    /// True when the train stands short of its stop with too little effort to move.
+    pub fn is_stalled(&self) -> bool {
+        self.mode == Mode::Accelerate && self.y[1] <= 0.0 && self.acceleration_ms2() <= 0.0
+    }
+
+    /// Exact time of the stop, once stopped.
+    pub fn stopped_at_s(&self) -> Option<f64> {
+        self.stopped_at_s
+    }
+    pub fn energy(&self) -> EnergyTotals {
+        EnergyTotals::from_state(&self.y)
+    }
+
+    /// Forces acting now.
+    pub fn forces(&self) -> Forces {
+        self.forces_at(
+            self.control,
+            self.segment_at(self.y[0]),
+            self.time_s,
+            self.y[1],
+        )
+    }
+
+    /// Acceleration now (m/s^2).
+    pub fn acceleration_ms2(&self) -> f64 {
+        self.derivative(
+            self.control,
+            self.segment_at(self.y[0]),
+            self.time_s,
+            &self.y,
+        )[1]
+    }
+
+    /// Electrical power at the pantograph now (W): positive drawn, negative fed back.
+    pub fn electrical_power_w(&self) -> f64 {
+        self.electrical_power_of(&self.forces(), self.y[1])
+    }
+
+    fn electrical_power_of(&self, f: &Forces, v: f64) -> f64 {
+        let p = self.params;
+        f.traction_n * v / p.motoring_efficiency.at(v) + p.auxiliary_power_w
+            - f.electric_brake_n * v * p.regenerating_efficiency.at(v)
+    }
+
+    /// Advances the motion by `dt_s`, splitting the interval at every event.
+    pub fn advance(&mut self, dt_s: f64) {
+        let end_s = self.time_s + dt_s;
+        // A bound on substeps guards against an event that would re-fire forever.
+        for _ in 0..10_000 {
+            if self.mode == Mode::Stopped || self.time_s >= end_s - EVENT_TIME_TOL_S {
+                break;
+            }
+            let h = end_s - self.time_s;
+            let control = self.control;
+            let events = self.events();
+            let y_end = self.rk4(control, self.time_s, &self.y, h);
+            if self.event_value(&events, self.time_s + h, &y_end) < 0.0 {
+                self.time_s += h;
+                self.y = y_end;
+            } else {
+                let tau = self.locate_event(control, &events, h);
+                self.y = self.rk4(control, self.time_s, &self.y, tau);
+                self.time_s += tau;
+            }
+            self.decide();
+        }
+        if self.mode != Mode::Stopped {
+            self.time_s = end_s;
+        }
+    }
+
+    /// The effective speed cap here: the limit under the whole train, the train's top
+    /// speed, and any limit drop just ahead (so a target reached at its chainage holds).
+    fn speed_cap_ms(&self) -> f64 {
+        let s = self.y[0];
+        let mut cap = self
+            .track
+            .speed_limit_under_train_ms(s, self.params.length_m)
+            .min(self.params.max_speed_ms);
+        for t in &self.targets {
+            if t.pos_m > s - 1e-6 && t.pos_m - s < 1e-3 && t.speed_ms > 0.0 {
+                cap = cap.min(t.speed_ms);
+            }
+        }
+        cap
+    }
+
+    fn natural_decel_ms2(&self, s: f64, v: f64) -> f64 {
+        let f = self.forces_at(Control::Coast, self.segment_at(s), self.time_s, v);
+        f.resistance_n() / self.params.mass_effective_kg()
+    }
+
+    /// How far the brake-onset curve is crossed: >= 0 means braking must start now for
+    /// some target ahead. Returns the value and the target index.
+    fn brake_onset(&self, s: f64, v: f64) -> (f64, Option<usize>) {
+        let p = self.params;
+        let a_nat = self.natural_decel_ms2(s, v);
+        let mut worst = (f64::NEG_INFINITY, None);
+        for (i, t) in self.targets.iter().enumerate() {
+            if t.pos_m < s - 1e-6 || v <= t.speed_ms + SPEED_TOL_MS {
+                continue;
+            }
+            let d = braking_distance_m(
+                v,
+                t.speed_ms,
+                a_nat,
+                p.service_deceleration_ms2,
+                p.brake_build_up_s,
+            );
+            let g = d - (t.pos_m - s);
+            if g > worst.0 {
+                worst = (g, Some(i));
+            }
+        }
+        worst
+    }
+
+    /// Deceleration that brings the train exactly to the most demanding target ahead.
+    fn required_decel_ms2(&self) -> f64 {
+        let (s, v) = (self.y[0], self.y[1]);
+        self.targets
+            .iter()
+            .filter(|t| t.pos_m > s && v > t.speed_ms)
+            .map(|t| (v * v - t.speed_ms * t.speed_ms) / (2.0 * (t.pos_m - s)))
+            .fold(0.0, f64::max)
+    }
+
+    /// Chooses the mode and control for the next substep from the current state.
+    fn decide(&mut self) {
+        let (s, v) = (self.y[0], self.y[1]);
+        if self.mode == Mode::Stopped {
+            return;
+        }
+        if let Some((started_s, target)) = self.braking {
+            let target_speed_ms = self.targets[target].speed_ms;
+            if v <= target_speed_ms + SPEED_TOL_MS {
+                // Target reached: a stop, or a lower limit now to be held.
+                self.braking = None;
+                if target_speed_ms <= 0.0 || v <= SPEED_TOL_MS {
+                    self.y[1] = 0.0;
+                    self.mode = Mode::Stopped;
+                    self.control = Control::Stopped;
+                    self.stopped_at_s = Some(self.time_s);
+                    return;
+                }
+            } else {
+                self.mode = Mode::Brake;
+                self.control =
+                    if self.time_s - started_s < self.params.brake_build_up_s - EVENT_TIME_TOL_S {
+                        Control::BrakeBuildUp { started_s }
+                    } else {
+                        Control::BrakeTo {
+                            decel: self.required_decel_ms2(),
+                        }
+                    };
+                return;
+            }
+        }
+        if let (g, Some(target)) = self.brake_onset(s, v)
+            && g >= 0.0
+        {
+            self.braking = Some((self.time_s, target));
+            self.mode = Mode::Brake;
+            self.control = Control::BrakeBuildUp {
+                started_s: self.time_s,
+            };
+            return;
+        }
+        if let Some(c) = self.plan.coast_from_m {
+            self.coasting |= s >= c - 1e-9;
+        }
+        let cap = self.speed_cap_ms();
+        let holding = self.forces_at(Control::Hold, self.segment_at(s), self.time_s, v.min(cap));
+        let can_hold =
+            holding.traction_n >= holding.resistance_n() - 1e-9 || holding.resistance_n() <= 0.0;
+        let (mode, control) = if v >= cap - SPEED_TOL_MS {
+            self.y[1] = v.min(cap);
+            self.remotoring = false;
+            if self.coasting && self.natural_decel_ms2(s, v) >= 0.0 {
+                (Mode::Coast, Control::Coast)
+            } else if can_hold {
+                (Mode::Cruise, Control::Hold)
+            } else {
+                (Mode::Accelerate, Control::Traction)
+            }
+        } else if self.coasting && !self.remotoring {
+            if v <= self.plan.remotor_below_ms + SPEED_TOL_MS {
+                self.remotoring = true;
+                (Mode::Accelerate, Control::Traction)
+            } else {
+                (Mode::Coast, Control::Coast)
+            }
+        } else {
+            (Mode::Accelerate, Control::Traction)
+        };
+        self.mode = mode;
+        self.control = control;
+    }
+
+    fn events(&self) -> Events {
+        let (s, v) = (self.y[0], self.y[1]);
+        let next_breakpoint_m = self
+            .breakpoints
+            .iter()
+            .copied()
+            .find(|&b| b > s + 1e-9)
+            .unwrap_or(f64::INFINITY);
+        let kink_above_ms = self
+            .speed_kinks
+            .iter()
+            .copied()
+            .find(|&k| k > v + SPEED_TOL_MS)
+            .unwrap_or(f64::INFINITY);
+        let kink_below_ms = self
+            .speed_kinks
+            .iter()
+            .rev()
+            .copied()
+            .find(|&k| k < v - SPEED_TOL_MS)
+            .unwrap_or(f64::NEG_INFINITY);
+        let coast_from_m = match self.plan.coast_from_m {
+            Some(c) if !self.coasting && c > s => c,
+            _ => f64::INFINITY,
+        };
+        let none = f64::NEG_INFINITY;
+        let brake_target_ms = self
+            .braking
+            .map_or(0.0, |(_, target)| self.targets[target].speed_ms);
+        let (rise_to_ms, fall_to_ms, build_up_end_s, watch_brake_onset) = match self.control {
+            Control::Traction => (self.speed_cap_ms(), none, f64::INFINITY, true),
+            Control::Hold => (none, none, f64::INFINITY, true),
+            Control::Coast => {
+                let fall = if self.remotoring {
+                    none
+                } else {
+                    self.plan.remotor_below_ms
+                };
+                (self.speed_cap_ms(), fall, f64::INFINITY, true)
+            }
+            Control::BrakeBuildUp { started_s } => (
+                none,
+                brake_target_ms,
+                started_s + self.params.brake_build_up_s,
+                false,
+            ),
+            Control::BrakeTo { .. } => (none, brake_target_ms, f64::INFINITY, false),
+            Control::Stopped => (none, none, f64::INFINITY, false),
+        };
+        Events {
+            next_breakpoint_m,
+            coast_from_m,
+            kink_above_ms,
+            kink_below_ms,
+            rise_to_ms,
+            fall_to_ms,
+            build_up_end_s,
+            watch_brake_onset,
+        }
+    }
+
+    /// The largest event function at (t, y): the first time it turns non-negative is the
+    /// first event in the substep.
+    fn event_value(&self, e: &Events, t: f64, y: &State) -> f64 {
+        let (s, v) = (y[0], y[1]);
+        let mut g = (s - e.next_breakpoint_m)
+            .max(s - e.coast_from_m)
+            .max(v - e.kink_above_ms)
+            .max(e.kink_below_ms - v)
+            .max(t - e.build_up_end_s);
+        if e.rise_to_ms.is_finite() {
+            g = g.max(v - e.rise_to_ms);
+        }
+        if e.fall_to_ms.is_finite() {
+            g = g.max(e.fall_to_ms - v);
+        }
+        if e.watch_brake_onset {
+            g = g.max(self.brake_onset(s, v).0);
+        }
+        g
+    }
+
+    /// Time into the substep of the first event, within `EVENT_TIME_TOL_S`, on the side
+    /// where it has happened (Illinois false position, falling back to bisection).
+    fn locate_event(&self, control: Control, e: &Events, h: f64) -> f64 {
+        let g = |tau: f64| {
+            let y = self.rk4(control, self.time_s, &self.y, tau);
+            self.event_value(e, self.time_s + tau, &y)
+        };
+        let (mut lo, mut hi) = (0.0, h);
+        let (mut g_lo, mut g_hi) = (g(lo).min(-f64::MIN_POSITIVE), g(hi));
+        let mut side: i32 = 0;
+        for _ in 0..200 {
+            if hi - lo <= EVENT_TIME_TOL_S {
+                break;
+            }
+            let mut mid = (lo * g_hi - hi * g_lo) / (g_hi - g_lo);
+            if !(mid > lo && mid < hi) || (hi - lo) > 0.5 * h && side.abs() > 2 {
+                mid = 0.5 * (lo + hi);
+            }
+            let g_mid = g(mid);
+            if g_mid >= 0.0 {
+                hi = mid;
+                g_hi = g_mid;
+                if side == 1 {
+                    g_lo *= 0.5;
+                }
+                side = if side >= 1 { side + 1 } else { 1 };
+            } else {
+                lo = mid;
+                g_lo = g_mid;
+                if side == -1 {
+                    g_hi *= 0.5;
+                }
+                side = if side <= -1 { side - 1 } else { -1 };
+            }
+        }
+        hi
+    }
+
+    fn segment_at(&self, s: f64) -> Segment {
+        Segment {
+            gradient_per_mille: self.track.gradient_per_mille(s),
+            radius_m: self.track.curve_radius_m(s),
+        }
+    }
+
+    fn forces_at(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
+        let p = self.params;
+        let mut f = Forces {
+            running_resistance_n: p.running_resistance_n(v),
+            curve_resistance_n: p.curve_resistance_n(seg.radius_m),
+            gradient_resistance_n: p.gradient_resistance_n(seg.gradient_per_mille),
+            ..Forces::default()
+        };
+        let r = f.resistance_n();
+        let m = p.mass_effective_kg();
+        // Net retarding force the driver asks for, beyond resistance; negative means the
+        // command needs traction.
+        let brake_demand_n = match control {
+            Control::Traction => {
+                f.traction_n = p.max_tractive_force_n(v);
+                return f;
+            }
+            Control::Coast | Control::Stopped => return f,
+            Control::Hold => -r,
+            Control::BrakeBuildUp { started_s } => {
+                let ramp =
+                    p.service_deceleration_ms2 * ((t - started_s) / p.brake_build_up_s).min(1.0);
+                (m * ramp - r).max(0.0)
+            }
+            Control::BrakeTo { decel } => m * decel - r,
+        };
+        if brake_demand_n >= 0.0 {
+            // Blending: electric brake first, friction for the rest.
+            f.electric_brake_n = brake_demand_n.min(p.max_electric_brake_force_n(v));
+            f.friction_brake_n = brake_demand_n - f.electric_brake_n;
+        } else {
+            f.traction_n = (-brake_demand_n).min(p.max_tractive_force_n(v));
+        }
+        f
+    }
+
+    fn derivative(&self, control: Control, seg: Segment, t: f64, y: &State) -> State {
+        let v = y[1];
+        if control == Control::Stopped {
+            return [0.0; N_STATE];
+        }
+        let f = self.forces_at(control, seg, t, v);
+        let mut a = if control == Control::Hold && f.net_n().abs() < 1e-6 {
+            0.0
+        } else {
+            f.net_n() / self.params.mass_effective_kg()
+        };
+        if v <= 0.0 && a < 0.0 {
+            // A train too weak for the gradient stands on its brakes; it does not roll back.
+            a = 0.0;
+        }
+        let p_elec = self.electrical_power_of(&f, v);
+        [
+            v,
+            a,
+            f.traction_n * v,
+            f.electric_brake_n * v,
+            f.friction_brake_n * v,
+            f.running_resistance_n * v,
+            f.curve_resistance_n * v,
+            f.gradient_resistance_n * v,
+            p_elec.max(0.0),
+            (-p_elec).max(0.0),
+        ]
+    }
+
+    /// One classical Runge-Kutta step of length `h`, with the track segment where it starts.
+    fn rk4(&self, control: Control, t: f64, y: &State, h: f64) -> State {
+        let seg = self.segment_at(y[0]);
+        let add = |a: &State, k: &State, c: f64| -> State {
+            let mut out = *a;
+            for i in 0..N_STATE {
+                out[i] += c * k[i];
+            }
+            out
+        };
+        let k1 = self.derivative(control, seg, t, y);
+        let k2 = self.derivative(control, seg, t + h / 2.0, &add(y, &k1, h / 2.0));
+        let k3 = self.derivative(control, seg, t + h / 2.0, &add(y, &k2, h / 2.0));
+        let k4 = self.derivative(control, seg, t + h, &add(y, &k3, h));
+        let mut out = *y;
+        for i in 0..N_STATE {
+            out[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn braking_distance_without_build_up_is_v2_over_2a() {
+        assert!((braking_distance_m(20.0, 0.0, 0.0, 1.0, 0.0) - 200.0).abs() < 1e-12);
+        assert!((braking_distance_m(20.0, 10.0, 0.0, 1.0, 0.0) - 150.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn braking_distance_with_build_up_matches_closed_form() {
+        // a = 1 m/s^2 reached after T = 2 s (jerk 0.5): ramp loses a T / 2 = 1 m/s over
+        // v0 T - j T^3 / 6 = 40 - 0.6667 m, then 19^2 / 2 = 180.5 m.
+        let d = braking_distance_m(20.0, 0.0, 0.0, 1.0, 2.0);
+        assert!((d - (40.0 - 8.0 * 0.5 / 6.0 + 180.5)).abs() < 1e-12);
+        // Short ramp-only stop: from 0.25 m/s, t = sqrt(2 x 0.25 / 0.5) = 1 s,
+        // d = 0.25 - 0.5 / 6.
+        let d = braking_distance_m(0.25, 0.0, 0.0, 1.0, 2.0);
+        assert!((d - (0.25 - 0.5 / 6.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn braking_distance_with_natural_deceleration_is_shorter() {
+        let plain = braking_distance_m(20.0, 0.0, 0.0, 1.0, 14.0);
+        let with_resistance = braking_distance_m(20.0, 0.0, 0.1, 1.0, 14.0);
+        assert!(with_resistance < plain);
+        // Continuity at a0 -> 0.
+        let tiny = braking_distance_m(20.0, 0.0, 1e-12, 1.0, 14.0);
+        assert!((tiny - plain).abs() < 1e-6);
+    }
+}

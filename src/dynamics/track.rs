@@ -1,0 +1,220 @@
+//! Fast lookups along one track: gradient, curvature, speed limit, elevation.
+
+use super::params::kmh_to_ms;
+use crate::model::TrackProfile;
+
+/// A piecewise-constant property along chainage: `values[i]` holds on
+/// `[bounds[i], bounds[i + 1])`.
+#[derive(Debug, Clone, PartialEq)]
+struct Piecewise<T> {
+    bounds: Vec<f64>,
+    values: Vec<T>,
+}
+
+impl<T: Copy> Piecewise<T> {
+    /// Sections (from, to, value) over `[start, end)`, in order and not overlapping
+    /// (validated on input); gaps take `fill`.
+    fn from_sections(start: f64, end: f64, fill: T, sections: &[(f64, f64, T)]) -> Self {
+        let mut bounds = vec![start];
+        let mut values = Vec::new();
+        let mut at = start;
+        for &(from, to, value) in sections {
+            let (from, to) = (from.max(at), to.min(end));
+            if to <= from {
+                continue;
+            }
+            if from > at {
+                values.push(fill);
+                bounds.push(from);
+            }
+            values.push(value);
+            bounds.push(to);
+            at = to;
+        }
+        if at < end {
+            values.push(fill);
+            bounds.push(end);
+        }
+        Self { bounds, values }
+    }
+
+    fn index(&self, s: f64) -> usize {
+        let i = self.bounds.partition_point(|&b| b <= s);
+        i.saturating_sub(1).min(self.values.len() - 1)
+    }
+
+    fn at(&self, s: f64) -> T {
+        self.values[self.index(s)]
+    }
+}
+
+/// One track's profile in SI units, ready for the integrator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackLookup {
+    pub start_m: f64,
+    pub end_m: f64,
+    gradient: Piecewise<f64>,
+    radius: Piecewise<Option<f64>>,
+    speed_limit: Piecewise<f64>,
+    /// Elevation at each gradient bound (m), relative to the start.
+    elevation_at_bounds: Vec<f64>,
+}
+
+impl TrackLookup {
+    pub fn new(profile: &TrackProfile) -> Self {
+        let (start, end) = (profile.start_m, profile.end_m);
+        let gradients: Vec<_> = profile
+            .gradients
+            .iter()
+            .map(|g| (g.from_m, g.to_m, g.per_mille))
+            .collect();
+        let curves: Vec<_> = profile
+            .curves
+            .iter()
+            .map(|c| (c.from_m, c.to_m, Some(c.radius_m)))
+            .collect();
+        let limits: Vec<_> = profile
+            .speed_limits
+            .iter()
+            .map(|l| (l.from_m, l.to_m, kmh_to_ms(l.speed_kmh)))
+            .collect();
+        let gradient = Piecewise::from_sections(start, end, 0.0, &gradients);
+        let mut elevation_at_bounds = vec![0.0];
+        for (i, g) in gradient.values.iter().enumerate() {
+            let rise = g / 1000.0 * (gradient.bounds[i + 1] - gradient.bounds[i]);
+            elevation_at_bounds.push(elevation_at_bounds[i] + rise);
+        }
+        Self {
+            start_m: start,
+            end_m: end,
+            gradient,
+            radius: Piecewise::from_sections(start, end, None, &curves),
+            speed_limit: Piecewise::from_sections(
+                start,
+                end,
+                kmh_to_ms(profile.line_speed_kmh),
+                &limits,
+            ),
+            elevation_at_bounds,
+        }
+    }
+
+    /// Gradient (per mille, positive uphill) at chainage `s`.
+    pub fn gradient_per_mille(&self, s: f64) -> f64 {
+        self.gradient.at(s)
+    }
+
+    /// Curve radius (m) at `s`, `None` on straight track.
+    pub fn curve_radius_m(&self, s: f64) -> Option<f64> {
+        self.radius.at(s)
+    }
+
+    /// Speed limit (m/s) at chainage `s`.
+    pub fn speed_limit_ms(&self, s: f64) -> f64 {
+        self.speed_limit.at(s)
+    }
+
+    /// Lowest limit anywhere under a train of `length_m` whose front is at `front_m`: a
+    /// train may speed up only once its rear has left a restriction.
+    pub fn speed_limit_under_train_ms(&self, front_m: f64, length_m: f64) -> f64 {
+        let sl = &self.speed_limit;
+        let last = sl.index(front_m);
+        let first = sl.index(front_m - length_m);
+        sl.values[first..=last]
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Elevation (m) at `s` relative to the track start, from the gradient profile.
+    pub fn elevation_m(&self, s: f64) -> f64 {
+        let i = self.gradient.index(s);
+        self.elevation_at_bounds[i]
+            + self.gradient.values[i] / 1000.0 * (s - self.gradient.bounds[i])
+    }
+
+    /// Points where a speed limit drops, as (chainage, new limit m/s), in `(from, to]`.
+    pub fn speed_drops_ms(&self, from: f64, to: f64) -> Vec<(f64, f64)> {
+        let sl = &self.speed_limit;
+        (1..sl.values.len())
+            .filter(|&i| sl.values[i] < sl.values[i - 1])
+            .map(|i| (sl.bounds[i], sl.values[i]))
+            .filter(|&(s, _)| s > from && s <= to)
+            .collect()
+    }
+
+    /// Chainages where a force law changes for a train of `length_m` whose front is at
+    /// that point: gradient, curve and limit bounds, and limit bounds plus the length (the
+    /// rear clearing a restriction). Sorted and deduplicated.
+    pub fn breakpoints(&self, length_m: f64) -> Vec<f64> {
+        let mut points: Vec<f64> = self
+            .gradient
+            .bounds
+            .iter()
+            .chain(&self.radius.bounds)
+            .chain(&self.speed_limit.bounds)
+            .copied()
+            .chain(self.speed_limit.bounds.iter().map(|b| b + length_m))
+            .collect();
+        points.sort_by(f64::total_cmp);
+        points.dedup();
+        points
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{GradientSection, SpeedLimitSection, TrackProfile};
+
+    fn profile() -> TrackProfile {
+        TrackProfile {
+            schema: None,
+            name: "t".into(),
+            description: String::new(),
+            start_m: 0.0,
+            end_m: 3000.0,
+            line_speed_kmh: 90.0,
+            gradients: vec![
+                GradientSection {
+                    from_m: 500.0,
+                    to_m: 1500.0,
+                    per_mille: 20.0,
+                },
+                GradientSection {
+                    from_m: 1500.0,
+                    to_m: 2000.0,
+                    per_mille: -10.0,
+                },
+            ],
+            curves: vec![],
+            speed_limits: vec![SpeedLimitSection {
+                from_m: 1000.0,
+                to_m: 1200.0,
+                speed_kmh: 36.0,
+            }],
+            stations: vec![],
+        }
+    }
+
+    #[test]
+    fn elevation_integrates_gradients() {
+        let t = TrackLookup::new(&profile());
+        assert_eq!(t.elevation_m(400.0), 0.0);
+        assert!((t.elevation_m(1000.0) - 10.0).abs() < 1e-12);
+        assert!((t.elevation_m(1500.0) - 20.0).abs() < 1e-12);
+        assert!((t.elevation_m(2500.0) - 15.0).abs() < 1e-12);
+        assert_eq!(t.gradient_per_mille(1500.0), -10.0);
+    }
+
+    #[test]
+    fn limit_under_train_holds_until_rear_clears() {
+        let t = TrackLookup::new(&profile());
+        assert_eq!(t.speed_limit_ms(1250.0), 25.0);
+        // Front at 1250 m, 100 m train: rear at 1150 m still inside the 36 km/h section.
+        assert_eq!(t.speed_limit_under_train_ms(1250.0, 100.0), 10.0);
+        assert_eq!(t.speed_limit_under_train_ms(1301.0, 100.0), 25.0);
+        assert_eq!(t.speed_drops_ms(0.0, 3000.0), vec![(1000.0, 10.0)]);
+        assert!(t.breakpoints(100.0).contains(&1300.0));
+    }
+}
