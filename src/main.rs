@@ -1,1 +1,187 @@
-fn main() {}
+//! The `railflow` command line: a thin layer over the library.
+
+use clap::{Args, Parser, Subcommand};
+use railflow::input::{self, InputError};
+use railflow::model::InputKind;
+use railflow::report;
+use railflow::study::train::{self, Coasting, TrainJob, TrainJobError};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Exit code for invalid input or a run that cannot be done (0 ok, 2 usage errors).
+const EXIT_FAILURE: u8 = 1;
+
+#[derive(Parser)]
+#[command(
+    name = "railflow",
+    version,
+    about = "Simulator of DC electric railways"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one train from one stop to another over a track profile.
+    Train(TrainArgs),
+    /// Validate input files without running anything; reports every problem found.
+    Check {
+        /// Files to check (rolling stock, track profiles).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+    /// Write the JSON Schema of every input kind.
+    Schema {
+        /// Folder for the `<kind>.schema.json` files.
+        #[arg(long, default_value = "schemas")]
+        out: PathBuf,
+    },
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// Rolling stock file.
+    #[arg(default_value = "rolling_stock/krri_emu_8car_1500v.json")]
+    stock: PathBuf,
+    /// Track profile file.
+    #[arg(default_value = "networks/seed_section.json")]
+    track: PathBuf,
+    /// Departure station (default: the first on the track).
+    #[arg(long)]
+    from: Option<String>,
+    /// Arrival station (default: the last on the track).
+    #[arg(long)]
+    to: Option<String>,
+    /// Integration and output step (s), from 0.01 to 10.
+    #[arg(long, default_value_t = 1.0)]
+    dt: f64,
+    /// Coast from this chainage (m).
+    #[arg(long, conflicts_with_all = ["running_time_s", "supplement_percent"])]
+    coast_from_m: Option<f64>,
+    /// Coast so as to arrive within this running time (s).
+    #[arg(long, conflicts_with = "supplement_percent")]
+    running_time_s: Option<f64>,
+    /// Coast so as to arrive within the flat-out time plus this supplement (%).
+    #[arg(long)]
+    supplement_percent: Option<f64>,
+    /// While coasting, re-apply traction below this speed (km/h).
+    #[arg(long, default_value_t = 30.0)]
+    remotor_below_kmh: f64,
+    /// Results folder.
+    #[arg(long, default_value = "results/train")]
+    out: PathBuf,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        Command::Train(args) => run_train(args),
+        Command::Check { files } => check(&files),
+        Command::Schema { out } => schema(&out),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("{message}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
+fn run_train(args: TrainArgs) -> Result<(), String> {
+    if !(args.dt >= 0.01 && args.dt <= 10.0) {
+        return Err(format!("error: --dt {} s is outside 0.01..=10 s", args.dt));
+    }
+    let coasting = match (
+        args.coast_from_m,
+        args.running_time_s,
+        args.supplement_percent,
+    ) {
+        (Some(c), _, _) => Coasting::FromChainage(c),
+        (_, Some(t), _) => Coasting::RunningTime(t),
+        (_, _, Some(p)) => Coasting::SupplementPercent(p),
+        _ => Coasting::Never,
+    };
+    let job = TrainJob {
+        stock_path: args.stock,
+        track_path: args.track,
+        from: args.from,
+        to: args.to,
+        dt_s: args.dt,
+        coasting,
+        remotor_below_kmh: args.remotor_below_kmh,
+    };
+    let report = train::run_train(&job).map_err(|e| match e {
+        TrainJobError::Input(e) => input::render(&e),
+        other => format!("error: {other}"),
+    })?;
+    let written = train::write_train_outputs(&report, &args.out).map_err(report_error)?;
+    print!("{}", train::format_summary(&report.summary));
+    println!("  {:<28} {}", "written", args.out.display());
+    for path in written {
+        println!(
+            "    {}",
+            path.file_name().unwrap_or_default().to_string_lossy()
+        );
+    }
+    Ok(())
+}
+
+fn report_error(e: report::ReportError) -> String {
+    let mut message = format!("error: {e}");
+    let mut source = std::error::Error::source(&e);
+    while let Some(cause) = source {
+        message.push_str(&format!(": {cause}"));
+        source = cause.source();
+    }
+    message
+}
+
+fn check_one(path: &Path) -> Result<InputKind, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        input::render(&InputError::Io {
+            file: path.display().to_string(),
+            source: e,
+        })
+    })?;
+    let kind = InputKind::detect(&text).ok_or_else(|| {
+        format!(
+            "error: {}: cannot tell what kind of input this is; add \"$schema\": \"../schemas/<kind>.schema.json\" with kind one of: {}",
+            path.display(),
+            InputKind::ALL.map(|k| k.name()).join(", ")
+        )
+    })?;
+    kind.check(path).map_err(|e| input::render(&e))?;
+    Ok(kind)
+}
+
+fn check(files: &[PathBuf]) -> Result<(), String> {
+    let mut failures = Vec::new();
+    for path in files {
+        match check_one(path) {
+            Ok(kind) => println!("ok: {} ({})", path.display(), kind.name()),
+            Err(message) => failures.push(message),
+        }
+    }
+    if failures.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{}\n{} of {} files invalid",
+            failures.join("\n"),
+            failures.len(),
+            files.len()
+        ))
+    }
+}
+
+fn schema(out: &Path) -> Result<(), String> {
+    for kind in InputKind::ALL {
+        let path = out.join(format!("{}.schema.json", kind.name()));
+        report::write_atomic(&path, kind.schema_json().as_bytes()).map_err(report_error)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}

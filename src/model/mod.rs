@@ -1,8 +1,10 @@
 //! Input file types: serde structures with their validation, nothing else.
 
+mod kind;
 mod rolling_stock;
 mod track;
 
+pub use kind::InputKind;
 pub use rolling_stock::*;
 pub use track::*;
 

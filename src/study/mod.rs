@@ -1,0 +1,3 @@
+//! Jobs that tie inputs, simulation and outputs together.
+
+pub mod train;
