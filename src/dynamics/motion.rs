@@ -23,6 +23,8 @@ pub enum Mode {
     Coast,
     /// Braking towards a target (a stop or a lower limit ahead).
     Brake,
+    /// At rest short of the movement authority, waiting for the line ahead to clear.
+    Waiting,
     /// At rest at the stopping point.
     Stopped,
 }
@@ -34,6 +36,7 @@ impl Mode {
             Mode::Cruise => "cruise",
             Mode::Coast => "coast",
             Mode::Brake => "brake",
+            Mode::Waiting => "waiting",
             Mode::Stopped => "stopped",
         }
     }
@@ -50,6 +53,13 @@ pub struct DrivingPlan {
     /// coast again (coast/remotor cycling).
     pub remotor_below_ms: f64,
 }
+
+/// Hysteresis of the movement authority (m): a train waiting at its authority restarts,
+/// and a train braking for it releases, once the authority is this much beyond where the
+/// train could stop. Without it a follower would creep and brake without end.
+pub const AUTHORITY_RELEASE_M: f64 = 50.0;
+/// A train that comes to rest this close to its stopping point has stopped there (m).
+const AT_STOP_TOL_M: f64 = 0.5;
 
 /// Forces on the train at one instant (N), all non-negative except gradient resistance.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -204,6 +214,8 @@ pub struct TrainMotion<'a> {
     plan: DrivingPlan,
     breakpoints: Vec<f64>,
     speed_kinks: Vec<f64>,
+    /// Speed drops ahead, then the stop, then the movement authority (the last entry, at
+    /// +inf when unrestricted).
     targets: Vec<Target>,
     time_s: f64,
     y: State,
@@ -237,6 +249,10 @@ impl<'a> TrainMotion<'a> {
             .collect();
         targets.push(Target {
             pos_m: plan.stop_m,
+            speed_ms: 0.0,
+        });
+        targets.push(Target {
+            pos_m: f64::INFINITY,
             speed_ms: 0.0,
         });
         let mut y = [0.0; N_STATE];
@@ -273,6 +289,46 @@ impl<'a> TrainMotion<'a> {
     pub fn mode(&self) -> Mode {
         self.mode
     }
+    /// Limits how far the train may go (m): the end of its movement authority, e.g. the
+    /// rear of the train ahead less a margin, or the next red signal. `None` lifts it.
+    /// It is fixed during each [`TrainMotion::advance`]; call it between steps.
+    pub fn set_authority_m(&mut self, end_m: Option<f64>) {
+        let i = self.authority_index();
+        self.targets[i].pos_m = end_m.unwrap_or(f64::INFINITY);
+        self.decide();
+    }
+
+    pub fn authority_m(&self) -> Option<f64> {
+        let end = self.targets[self.authority_index()].pos_m;
+        end.is_finite().then_some(end)
+    }
+
+    /// True while the movement authority holds the train back: braking for it or waiting.
+    pub fn is_held_by_authority(&self) -> bool {
+        self.mode == Mode::Waiting
+            || self
+                .braking
+                .is_some_and(|(_, target)| target == self.authority_index())
+    }
+
+    fn authority_index(&self) -> usize {
+        self.targets.len() - 1
+    }
+
+    /// How far beyond the point where the train could stop the authority lies (m).
+    fn authority_slack_m(&self) -> f64 {
+        let (s, v) = (self.y[0], self.y[1]);
+        let p = self.params;
+        let d = braking_distance_m(
+            v,
+            0.0,
+            self.natural_decel_ms2(s, v),
+            p.service_deceleration_ms2,
+            p.brake_build_up_s,
+        );
+        self.targets[self.authority_index()].pos_m - s - d
+    }
+
     /// True when the train stands short of its stop with too little effort to move.
     pub fn is_stalled(&self) -> bool {
         self.mode == Mode::Accelerate && self.y[1] <= 0.0 && self.acceleration_ms2() <= 0.0
@@ -406,6 +462,24 @@ impl<'a> TrainMotion<'a> {
         if self.mode == Mode::Stopped {
             return;
         }
+        if v <= SPEED_TOL_MS && self.braking.is_none() {
+            // At rest: move off only with enough authority ahead.
+            if self.authority_slack_m() < AUTHORITY_RELEASE_M {
+                self.mode = Mode::Waiting;
+                self.control = Control::Stopped;
+                return;
+            }
+            if self.mode == Mode::Waiting {
+                self.mode = Mode::Accelerate;
+            }
+        }
+        if let Some((_, target)) = self.braking
+            && target == self.authority_index()
+            && self.authority_slack_m() >= AUTHORITY_RELEASE_M
+        {
+            // The line ahead has cleared: release the brake.
+            self.braking = None;
+        }
         if let Some((started_s, target)) = self.braking {
             let target_speed_ms = self.targets[target].speed_ms;
             if v <= target_speed_ms + SPEED_TOL_MS {
@@ -413,9 +487,13 @@ impl<'a> TrainMotion<'a> {
                 self.braking = None;
                 if target_speed_ms <= 0.0 || v <= SPEED_TOL_MS {
                     self.y[1] = 0.0;
-                    self.mode = Mode::Stopped;
                     self.control = Control::Stopped;
-                    self.stopped_at_s = Some(self.time_s);
+                    if s >= self.plan.stop_m - AT_STOP_TOL_M {
+                        self.mode = Mode::Stopped;
+                        self.stopped_at_s = Some(self.time_s);
+                    } else {
+                        self.mode = Mode::Waiting;
+                    }
                     return;
                 }
             } else {
@@ -638,7 +716,10 @@ impl<'a> TrainMotion<'a> {
     fn derivative(&self, control: Control, seg: Segment, t: f64, y: &State) -> State {
         let v = y[1];
         if control == Control::Stopped {
-            return [0.0; N_STATE];
+            // Standing still: only the auxiliaries draw power.
+            let mut d = [0.0; N_STATE];
+            d[8] = self.params.auxiliary_power_w;
+            return d;
         }
         let f = self.forces_at(control, seg, t, v);
         let mut a = if control == Control::Hold && f.net_n().abs() < 1e-6 {
@@ -717,5 +798,68 @@ mod tests {
         // Continuity at a0 -> 0.
         let tiny = braking_distance_m(20.0, 0.0, 1e-12, 1.0, 14.0);
         assert!((tiny - plain).abs() < 1e-6);
+    }
+
+    fn seed_emu_on_level_track() -> (TrainParams, TrackLookup) {
+        let stock: crate::model::RollingStock =
+            serde_json::from_str(include_str!("../../rolling_stock/krri_emu_8car_1500v.json"))
+                .unwrap();
+        let profile: crate::model::TrackProfile =
+            serde_json::from_str(include_str!("../../networks/seed_section.json")).unwrap();
+        (TrainParams::from_stock(&stock), TrackLookup::new(&profile))
+    }
+
+    #[test]
+    fn a_movement_authority_holds_the_train_short_and_releases_it() {
+        let (p, t) = seed_emu_on_level_track();
+        let plan = DrivingPlan {
+            stop_m: 3750.0,
+            coast_from_m: None,
+            remotor_below_ms: 8.0,
+        };
+        let mut m = TrainMotion::new(&p, &t, 250.0, 0.0, plan);
+        m.set_authority_m(Some(1500.0));
+        let mut waited_s = 0.0;
+        for _ in 0..300 {
+            m.advance(1.0);
+            assert!(
+                m.pos_m() <= 1500.0 + 1e-6,
+                "passed the authority: {}",
+                m.pos_m()
+            );
+            if m.mode() == Mode::Waiting {
+                waited_s += 1.0;
+                assert!(m.is_held_by_authority());
+            }
+        }
+        assert!(waited_s > 100.0, "never waited");
+        assert!(m.pos_m() > 1499.0, "stopped {} m short", 1500.0 - m.pos_m());
+        assert_eq!(m.stopped_at_s(), None);
+        // Authority moved only a little: still waiting (hysteresis).
+        m.set_authority_m(Some(1520.0));
+        m.advance(1.0);
+        assert_eq!(m.mode(), Mode::Waiting);
+        // Line clear: it restarts and stops at the platform.
+        m.set_authority_m(None);
+        for _ in 0..400 {
+            m.advance(1.0);
+        }
+        assert!(m.stopped_at_s().is_some());
+        assert!((m.pos_m() - 3750.0).abs() < 0.5);
+    }
+
+    #[test]
+    fn standing_trains_still_draw_auxiliary_power() {
+        let (p, t) = seed_emu_on_level_track();
+        let plan = DrivingPlan {
+            stop_m: 3750.0,
+            coast_from_m: None,
+            remotor_below_ms: 8.0,
+        };
+        let mut m = TrainMotion::new(&p, &t, 250.0, 0.0, plan);
+        m.set_authority_m(Some(250.0));
+        m.advance(10.0);
+        assert_eq!(m.mode(), Mode::Waiting);
+        assert!((m.energy().pantograph_drawn_j - 150e3 * 10.0).abs() < 1e-6);
     }
 }
