@@ -1,0 +1,358 @@
+//! Piecewise-smooth current-voltage characteristics of substations and trains.
+//!
+//! Each device sits between a positive and a negative node with voltage
+//! `u = V_pos - V_neg`. `eval(u)` returns the current leaving the positive node into the
+//! device (`i`), its derivative `di/du` (`g`) and the active piece. Every
+//! characteristic is continuous in `u`, so the KCL residual is continuous; only its
+//! derivative jumps at the kinks.
+
+use super::network::{SubstationKind, TrainElectricalLimits};
+
+/// Smooth piece of a characteristic that is active at a given voltage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Piece {
+    SubConducting,
+    SubBlocked,
+    SubInverting,
+    SubAtLimit,
+    TrIdle,
+    TrFull,
+    TrDerated,
+    TrCutOff,
+    TrCurrentLimited,
+    RgFull,
+    RgCurtailed,
+    RgZero,
+}
+
+/// Current, slope and piece at one voltage.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Point {
+    pub i: f64,
+    pub g: f64,
+    pub piece: Piece,
+}
+
+/// Substation model (domain.md section 3). A diode is a reversible substation with an
+/// infinite inversion threshold.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SubModel {
+    pub e: f64,
+    pub rs: f64,
+    /// Inversion threshold (infinite for a diode).
+    pub uth: f64,
+    /// DC power limit behind Rs, `max_inversion_power_w / efficiency` (may be infinite).
+    pub pdc_max: f64,
+    pub eta: f64,
+    /// Terminal voltage at which the inverter reaches its power limit:
+    /// `uth + rs * pdc_max / uth`.
+    pub u_limit: f64,
+}
+
+impl SubModel {
+    pub fn new(kind: &SubstationKind) -> Self {
+        match *kind {
+            SubstationKind::Diode {
+                no_load_v,
+                internal_resistance_ohm,
+            } => Self {
+                e: no_load_v,
+                rs: internal_resistance_ohm,
+                uth: f64::INFINITY,
+                pdc_max: f64::INFINITY,
+                eta: 1.0,
+                u_limit: f64::INFINITY,
+            },
+            SubstationKind::Reversible {
+                no_load_v,
+                internal_resistance_ohm,
+                inversion_threshold_v,
+                max_inversion_power_w,
+                inversion_efficiency,
+            } => {
+                let pdc_max = max_inversion_power_w / inversion_efficiency;
+                Self {
+                    e: no_load_v,
+                    rs: internal_resistance_ohm,
+                    uth: inversion_threshold_v,
+                    pdc_max,
+                    eta: inversion_efficiency,
+                    u_limit: inversion_threshold_v
+                        + internal_resistance_ohm * pdc_max / inversion_threshold_v,
+                }
+            }
+        }
+    }
+
+    /// Current leaving the positive node into the substation (negative while rectifying).
+    pub fn eval(&self, u: f64) -> Point {
+        let piece = if u < self.e {
+            Piece::SubConducting
+        } else if u <= self.uth {
+            Piece::SubBlocked
+        } else if u <= self.u_limit {
+            Piece::SubInverting
+        } else {
+            Piece::SubAtLimit
+        };
+        let (i, g) = self.piece_eval(piece, u);
+        Point { i, g, piece }
+    }
+
+    /// Current and slope of one piece's formula at `u` (also outside its range).
+    pub fn piece_eval(&self, piece: Piece, u: f64) -> (f64, f64) {
+        match piece {
+            // Rectifier: I_out = (E - u) / Rs.
+            Piece::SubConducting => ((u - self.e) / self.rs, 1.0 / self.rs),
+            // Inverter below its limit: I_in = (u - U_th) / Rs.
+            Piece::SubInverting => ((u - self.uth) / self.rs, 1.0 / self.rs),
+            // Inverter at its limit: (u - I Rs) I = P_dc, smaller root, written
+            // I = 2 P / (u + sqrt(u^2 - 4 Rs P)) (no cancellation); dI/du = -I / sqrt(disc).
+            Piece::SubAtLimit => {
+                let p = self.pdc_max;
+                let root = (u * u - 4.0 * self.rs * p).max(0.0).sqrt();
+                let i = 2.0 * p / (u + root);
+                let g = if root > 0.0 { -i / root } else { 0.0 };
+                (i, g)
+            }
+            _ => (0.0, 0.0),
+        }
+    }
+    /// Step limiter like [`TrainModel::dead_zone_cap`] for the inverter power limit:
+    /// a step entering the constant-power piece (negative slope; with too little
+    /// regenerated power behind it, Newton chases a spurious root at infinite voltage)
+    /// stops just short of the switch voltage `u_limit`, unless it starts within
+    /// `tol_v` of it.
+    pub fn limit_entry_cap(&self, u: f64, du: f64, alpha: f64, tol_v: f64) -> f64 {
+        const LAND: f64 = 1.0 - 1e-4;
+        let ul = self.u_limit;
+        if ul.is_finite() && du > 0.0 && u < ul - tol_v && u + alpha * du > ul {
+            return LAND * (ul - u) / du;
+        }
+        alpha
+    }
+}
+
+/// Train model with the (possibly scaled) requested power.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct TrainModel {
+    /// Requested power: positive motoring, negative regenerating.
+    pub p: f64,
+    pub limits: TrainElectricalLimits,
+}
+
+impl TrainModel {
+    /// Current leaving the positive node into the train (positive motoring, negative
+    /// regenerating). `None` when `u` is outside the domain of a constant-power piece
+    /// (`u <= u_min`), where `P / u` is meaningless.
+    pub fn eval(&self, u: f64, u_min: f64) -> Option<Point> {
+        let piece = self.piece_at(u);
+        if matches!(piece, Piece::TrFull | Piece::RgFull) && u <= u_min {
+            return None;
+        }
+        let (i, g) = self.piece_eval(piece, u);
+        Some(Point { i, g, piece })
+    }
+
+    fn piece_at(&self, u: f64) -> Piece {
+        let l = &self.limits;
+        if self.p > 0.0 {
+            let derated = if l.has_traction_derating() {
+                if u <= l.traction_zero_v {
+                    return Piece::TrCutOff;
+                }
+                u < l.traction_full_v
+            } else {
+                false
+            };
+            let piece = if derated {
+                Piece::TrDerated
+            } else {
+                Piece::TrFull
+            };
+            let (i, _) = self.piece_eval(piece, u);
+            if i > l.max_traction_current_a {
+                Piece::TrCurrentLimited
+            } else {
+                piece
+            }
+        } else if self.p < 0.0 {
+            if l.has_regen_curtailment() {
+                if u >= l.regen_curtail_end_v {
+                    return Piece::RgZero;
+                }
+                if u > l.regen_curtail_start_v {
+                    return Piece::RgCurtailed;
+                }
+            }
+            Piece::RgFull
+        } else {
+            Piece::TrIdle
+        }
+    }
+
+    /// Current and slope of one piece's formula at `u`.
+    pub fn piece_eval(&self, piece: Piece, u: f64) -> (f64, f64) {
+        let l = &self.limits;
+        let p = self.p;
+        match piece {
+            // Constant power: I = P / u (P < 0 regenerating at full power).
+            Piece::TrFull | Piece::RgFull => (p / u, -p / (u * u)),
+            // Linear power derating between Uz and Uf:
+            // P(u) = P (u - Uz) / (Uf - Uz), I = k (1 - Uz / u), k = P / (Uf - Uz).
+            Piece::TrDerated => {
+                let k = p / (l.traction_full_v - l.traction_zero_v);
+                let uz = l.traction_zero_v;
+                (k * (1.0 - uz / u), k * uz / (u * u))
+            }
+            Piece::TrCurrentLimited => (l.max_traction_current_a, 0.0),
+            // Curtailment between Us and Ue: fed-in power Pr (Ue - u) / (Ue - Us),
+            // Pr = -P; leaving current I = -k (Ue / u - 1), k = Pr / (Ue - Us).
+            Piece::RgCurtailed => {
+                let k = -p / (l.regen_curtail_end_v - l.regen_curtail_start_v);
+                let ue = l.regen_curtail_end_v;
+                (-k * (ue / u - 1.0), k * ue / (u * u))
+            }
+            _ => (0.0, 0.0),
+        }
+    }
+
+    /// Step limiter (Katzenelson-like kink stepping): the largest step fraction, at most
+    /// `alpha`, that does not carry the train from a live piece into its dead zone
+    /// (regeneration above `regen_curtail_end_v`, traction below `traction_zero_v`,
+    /// where the current is 0 and the Jacobian sees nothing). The step then stops just
+    /// short of the kink. A train already within `tol_rel` of the band width from the
+    /// kink may cross, so a solution inside the dead zone stays reachable.
+    pub fn dead_zone_cap(&self, u: f64, du: f64, alpha: f64, tol_rel: f64) -> f64 {
+        const LAND: f64 = 1.0 - 1e-4;
+        let l = &self.limits;
+        if self.p < 0.0 && l.has_regen_curtailment() && du > 0.0 {
+            let ue = l.regen_curtail_end_v;
+            let eps = tol_rel * (ue - l.regen_curtail_start_v);
+            if u < ue - eps && u + alpha * du > ue {
+                return LAND * (ue - u) / du;
+            }
+        } else if self.p > 0.0 && l.has_traction_derating() && du < 0.0 {
+            let uz = l.traction_zero_v;
+            let eps = tol_rel * (l.traction_full_v - uz);
+            if u > uz + eps && u + alpha * du < uz {
+                return LAND * (u - uz) / -du;
+            }
+        }
+        alpha
+    }
+
+    /// Power the train wanted but the network did not take (curtailed regeneration,
+    /// burned on board), for a fed-in current `-i` at voltage `u`.
+    pub fn curtailed_w(&self, piece: Piece, u: f64, i: f64) -> f64 {
+        match piece {
+            Piece::RgCurtailed | Piece::RgZero => (-self.p - (-i * u)).max(0.0),
+            _ => 0.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lim() -> TrainElectricalLimits {
+        TrainElectricalLimits::for_nominal(1500.0).with_max_traction_current_a(3000.0)
+    }
+
+    /// Every characteristic is continuous at its kinks and its slope matches a finite
+    /// difference inside each piece.
+    #[test]
+    fn characteristics_continuous_and_slopes_match() {
+        let sub = SubModel::new(&SubstationKind::Reversible {
+            no_load_v: 1650.0,
+            internal_resistance_ohm: 0.03,
+            inversion_threshold_v: 1700.0,
+            max_inversion_power_w: 2e6,
+            inversion_efficiency: 0.95,
+        });
+        let trains = [
+            TrainModel {
+                p: 4e6,
+                limits: lim(),
+            },
+            TrainModel {
+                p: -3e6,
+                limits: lim(),
+            },
+        ];
+        let mut u = 900.0;
+        while u < 2100.0 {
+            let h = 1e-4;
+            let a = sub.eval(u);
+            let b = sub.eval(u + h);
+            assert!(
+                (a.i - b.i).abs() < 1.0 / 0.03 * h * 2.0 + 1e-6,
+                "sub jump at {u}"
+            );
+            if a.piece == b.piece {
+                let fd = (b.i - a.i) / h;
+                assert!(
+                    (fd - a.g).abs() <= 1e-4 * (1.0 + a.g.abs()),
+                    "sub slope at {u}"
+                );
+            }
+            for t in &trains {
+                let a = t.eval(u, 1.0).unwrap();
+                let b = t.eval(u + h, 1.0).unwrap();
+                assert!((a.i - b.i).abs() < 1.0, "train jump at {u}");
+                if a.piece == b.piece {
+                    let fd = (b.i - a.i) / h;
+                    assert!(
+                        (fd - a.g).abs() <= 1e-3 * (1.0 + a.g.abs()),
+                        "train slope at {u}"
+                    );
+                }
+            }
+            u += 0.37;
+        }
+        // Continuity exactly at every kink (a scan with a finite step can miss a jump).
+        let l = lim();
+        let kinks = [
+            l.traction_zero_v,
+            l.traction_full_v,
+            l.regen_curtail_start_v,
+            l.regen_curtail_end_v,
+            1650.0,
+            1700.0,
+            sub.u_limit,
+        ];
+        for &k in &kinks {
+            let (lo, hi) = (k * (1.0 - 1e-12), k * (1.0 + 1e-12));
+            assert!(
+                (sub.eval(lo).i - sub.eval(hi).i).abs() < 1e-6,
+                "sub kink {k}"
+            );
+            for t in &trains {
+                let (a, b) = (t.eval(lo, 1.0).unwrap(), t.eval(hi, 1.0).unwrap());
+                assert!(
+                    (a.i - b.i).abs() < 1e-6,
+                    "train kink {k}: {} vs {}",
+                    a.i,
+                    b.i
+                );
+            }
+        }
+        // The current limit kink of the 4 MW train: P/u = 3000 A at u = 1333.3 V.
+        let t = trains[0];
+        let k = 4e6 / 3000.0;
+        let (a, b) = (
+            t.eval(k - 1e-9, 1.0).unwrap(),
+            t.eval(k + 1e-9, 1.0).unwrap(),
+        );
+        assert_eq!(a.piece, Piece::TrCurrentLimited);
+        assert_eq!(b.piece, Piece::TrFull);
+        assert!((a.i - b.i).abs() < 1e-6);
+        // Inverter at its limit returns exactly the max power: with P_dc = 2e6/0.95,
+        // (u - I Rs) I = P_dc.
+        let p = sub.eval(2000.0);
+        assert_eq!(p.piece, Piece::SubAtLimit);
+        let pdc = (2000.0 - p.i * 0.03) * p.i;
+        assert!((pdc * 0.95 - 2e6).abs() < 1e-6);
+    }
+}

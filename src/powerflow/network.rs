@@ -1,0 +1,340 @@
+//! Input types of the traction power flow: an abstract resistive network with
+//! substations, and the trains attached to it. SI units throughout.
+
+use serde::{Deserialize, Serialize};
+
+use super::PowerFlowError;
+
+/// A resistive conductor (contact line, feeder, rail, bond) between two nodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Branch {
+    pub from: usize,
+    pub to: usize,
+    pub resistance_ohm: f64,
+}
+
+/// Electrical behaviour of a traction substation (domain.md section 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum SubstationKind {
+    /// Diode rectifier: a no-load voltage E behind Rs; current flows only out of the
+    /// substation into the positive node, it blocks when the busbar exceeds E.
+    Diode {
+        no_load_v: f64,
+        internal_resistance_ohm: f64,
+    },
+    /// Rectifier plus inverter. Below `no_load_v` it rectifies like the diode; between
+    /// `no_load_v` and `inversion_threshold_v` it is idle; above the threshold it takes
+    /// current back through the same internal resistance, as a source of
+    /// `inversion_threshold_v` behind `internal_resistance_ohm`. The AC power returned,
+    /// `inversion_efficiency` times the DC power behind the resistance, is limited to
+    /// `max_inversion_power_w` (there the inverter is a constant-power sink).
+    Reversible {
+        no_load_v: f64,
+        internal_resistance_ohm: f64,
+        inversion_threshold_v: f64,
+        max_inversion_power_w: f64,
+        inversion_efficiency: f64,
+    },
+}
+
+impl SubstationKind {
+    /// No-load (rectifier) voltage E.
+    pub fn no_load_v(&self) -> f64 {
+        match *self {
+            SubstationKind::Diode { no_load_v, .. }
+            | SubstationKind::Reversible { no_load_v, .. } => no_load_v,
+        }
+    }
+
+    /// Internal resistance Rs.
+    pub fn internal_resistance_ohm(&self) -> f64 {
+        match *self {
+            SubstationKind::Diode {
+                internal_resistance_ohm,
+                ..
+            }
+            | SubstationKind::Reversible {
+                internal_resistance_ohm,
+                ..
+            } => internal_resistance_ohm,
+        }
+    }
+}
+
+/// A substation connected between a positive node (busbar) and a negative (return) node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Substation {
+    pub id: String,
+    pub pos_node: usize,
+    pub neg_node: usize,
+    pub kind: SubstationKind,
+}
+
+/// Voltage-dependent limits of a train's traction equipment.
+///
+/// Traction power falls linearly from full at `traction_full_v` to zero at
+/// `traction_zero_v` (an undervoltage cut-off, EN 50163 Umin1-like). Setting both to 0
+/// disables the derating: the train is then a pure constant-power load, and a load too
+/// large for the network causes voltage collapse (domain.md section 3).
+/// Regenerated power falls linearly from full at `regen_curtail_start_v` to zero at
+/// `regen_curtail_end_v`; the curtailed rest is burned in the on-board resistors.
+/// Setting both to `f64::INFINITY` disables curtailment. `max_traction_current_a`
+/// limits the current drawn while motoring (`f64::INFINITY`: no limit); it does not
+/// apply to regeneration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrainElectricalLimits {
+    pub traction_full_v: f64,
+    pub traction_zero_v: f64,
+    pub max_traction_current_a: f64,
+    pub regen_curtail_start_v: f64,
+    pub regen_curtail_end_v: f64,
+}
+
+impl TrainElectricalLimits {
+    /// Defaults from the nominal line voltage, EN 50163 table (domain.md section 4).
+    ///
+    /// Choices (not from a standard; stated here so they can be changed in one place):
+    /// - traction zero at Umin1 (the lowest non-permanent voltage; below it the train
+    ///   must not draw traction power);
+    /// - traction full from halfway between Umin1 and nominal upwards (1250 V at 1500 V);
+    /// - regeneration curtailed linearly from Umax1 (highest permanent voltage) to zero at
+    ///   Umax2 (highest non-permanent voltage);
+    /// - no traction current limit (set `max_traction_current_a` per vehicle).
+    ///
+    /// For the tabled nominals (600, 750, 1500, 3000 V) the table values are used; any
+    /// other nominal scales the 1500 V row.
+    pub fn for_nominal(nominal_v: f64) -> Self {
+        // EN 50163 / IEC 60850: (nominal, Umin1, Umax1, Umax2).
+        const TABLE: [(f64, f64, f64, f64); 4] = [
+            (600.0, 400.0, 720.0, 800.0),
+            (750.0, 500.0, 900.0, 1000.0),
+            (1500.0, 1000.0, 1800.0, 1950.0),
+            (3000.0, 2000.0, 3600.0, 3900.0),
+        ];
+        let (umin1, umax1, umax2) = TABLE
+            .iter()
+            .find(|row| (row.0 - nominal_v).abs() < 1e-9)
+            .map(|row| (row.1, row.2, row.3))
+            .unwrap_or_else(|| {
+                let k = nominal_v / 1500.0;
+                (1000.0 * k, 1800.0 * k, 1950.0 * k)
+            });
+        Self {
+            traction_full_v: 0.5 * (umin1 + nominal_v),
+            traction_zero_v: umin1,
+            max_traction_current_a: f64::INFINITY,
+            regen_curtail_start_v: umax1,
+            regen_curtail_end_v: umax2,
+        }
+    }
+
+    /// A pure constant-power train: no derating, no current limit, no curtailment.
+    pub fn constant_power() -> Self {
+        Self {
+            traction_full_v: 0.0,
+            traction_zero_v: 0.0,
+            max_traction_current_a: f64::INFINITY,
+            regen_curtail_start_v: f64::INFINITY,
+            regen_curtail_end_v: f64::INFINITY,
+        }
+    }
+
+    /// Same limits with a traction current limit.
+    pub fn with_max_traction_current_a(mut self, max_a: f64) -> Self {
+        self.max_traction_current_a = max_a;
+        self
+    }
+
+    /// True when traction derating is active (`traction_full_v > 0`).
+    pub fn has_traction_derating(&self) -> bool {
+        self.traction_full_v > 0.0
+    }
+
+    /// True when regeneration is curtailed at high voltage.
+    pub fn has_regen_curtailment(&self) -> bool {
+        self.regen_curtail_start_v.is_finite()
+    }
+}
+
+/// A train seen by the network: a voltage-dependent power load or source between two
+/// nodes (pantograph and wheels).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrainInjection {
+    pub pos_node: usize,
+    pub neg_node: usize,
+    /// Requested power at the pantograph: positive motoring, negative regenerating.
+    pub requested_power_w: f64,
+    pub limits: TrainElectricalLimits,
+}
+
+/// The electrical network: nodes `0..node_count`, one of which is the reference
+/// (return / earth) node whose voltage is fixed at 0 V.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Network {
+    pub node_count: usize,
+    pub reference_node: usize,
+    pub branches: Vec<Branch>,
+    pub substations: Vec<Substation>,
+}
+
+impl Network {
+    /// An empty network of `node_count` nodes.
+    pub fn new(node_count: usize, reference_node: usize) -> Self {
+        Self {
+            node_count,
+            reference_node,
+            branches: Vec::new(),
+            substations: Vec::new(),
+        }
+    }
+
+    /// Adds a conductor; returns its index.
+    pub fn add_branch(&mut self, from: usize, to: usize, resistance_ohm: f64) -> usize {
+        self.branches.push(Branch {
+            from,
+            to,
+            resistance_ohm,
+        });
+        self.branches.len() - 1
+    }
+
+    /// Adds a substation; returns its index.
+    pub fn add_substation(
+        &mut self,
+        id: impl Into<String>,
+        pos_node: usize,
+        neg_node: usize,
+        kind: SubstationKind,
+    ) -> usize {
+        self.substations.push(Substation {
+            id: id.into(),
+            pos_node,
+            neg_node,
+            kind,
+        });
+        self.substations.len() - 1
+    }
+
+    /// Checks indices and parameter ranges of the network and the trains.
+    pub fn validate(&self, trains: &[TrainInjection]) -> Result<(), PowerFlowError> {
+        let n = self.node_count;
+        let node = |what: String, idx: usize| -> Result<(), PowerFlowError> {
+            if idx < n {
+                Ok(())
+            } else {
+                Err(PowerFlowError::BadNodeIndex {
+                    what,
+                    node: idx,
+                    node_count: n,
+                })
+            }
+        };
+        let invalid = |what: String, reason: &str| PowerFlowError::InvalidParameter {
+            what,
+            reason: reason.to_string(),
+        };
+        node("reference node".into(), self.reference_node)?;
+        for (k, b) in self.branches.iter().enumerate() {
+            node(format!("branch {k} from"), b.from)?;
+            node(format!("branch {k} to"), b.to)?;
+            if !(b.resistance_ohm.is_finite() && b.resistance_ohm > 0.0) {
+                return Err(invalid(
+                    format!("branch {k}"),
+                    "resistance must be finite and > 0",
+                ));
+            }
+        }
+        for s in &self.substations {
+            let what = format!("substation {}", s.id);
+            node(what.clone(), s.pos_node)?;
+            node(what.clone(), s.neg_node)?;
+            if s.pos_node == s.neg_node {
+                return Err(invalid(what, "pos_node equals neg_node"));
+            }
+            let e = s.kind.no_load_v();
+            let rs = s.kind.internal_resistance_ohm();
+            if !(e.is_finite() && e > 0.0) {
+                return Err(invalid(what, "no_load_v must be finite and > 0"));
+            }
+            if !(rs.is_finite() && rs > 0.0) {
+                return Err(invalid(
+                    what,
+                    "internal_resistance_ohm must be finite and > 0",
+                ));
+            }
+            if let SubstationKind::Reversible {
+                inversion_threshold_v: uth,
+                max_inversion_power_w: pmax,
+                inversion_efficiency: eta,
+                ..
+            } = s.kind
+            {
+                if !(uth.is_finite() && uth >= e) {
+                    return Err(invalid(
+                        what,
+                        "inversion_threshold_v must be finite and >= no_load_v",
+                    ));
+                }
+                if !(eta > 0.0 && eta <= 1.0) {
+                    return Err(invalid(what, "inversion_efficiency must be in (0, 1]"));
+                }
+                if !(pmax > 0.0) {
+                    return Err(invalid(
+                        what,
+                        "max_inversion_power_w must be > 0 (may be infinite)",
+                    ));
+                }
+                // The constant-power branch needs a real root at the switch point:
+                // Rs * P_dc < U_th^2 (see device.rs).
+                if pmax.is_finite() && rs * (pmax / eta) >= uth * uth {
+                    return Err(invalid(
+                        what,
+                        "Rs * max_inversion_power_w / efficiency must be < threshold^2",
+                    ));
+                }
+            }
+        }
+        for (k, t) in trains.iter().enumerate() {
+            let what = format!("train {k}");
+            node(what.clone(), t.pos_node)?;
+            node(what.clone(), t.neg_node)?;
+            if t.pos_node == t.neg_node && t.requested_power_w != 0.0 {
+                return Err(invalid(what, "pos_node equals neg_node"));
+            }
+            if !t.requested_power_w.is_finite() {
+                return Err(invalid(what, "requested_power_w must be finite"));
+            }
+            let l = &t.limits;
+            let derating_ok = (l.traction_zero_v == 0.0 && l.traction_full_v == 0.0)
+                || (l.traction_zero_v.is_finite()
+                    && l.traction_zero_v >= 0.0
+                    && l.traction_full_v.is_finite()
+                    && l.traction_full_v > l.traction_zero_v);
+            if !derating_ok {
+                return Err(invalid(
+                    what,
+                    "need 0 <= traction_zero_v < traction_full_v (or both 0: no derating)",
+                ));
+            }
+            if !(l.max_traction_current_a > 0.0) {
+                return Err(invalid(
+                    what,
+                    "max_traction_current_a must be > 0 (may be infinite)",
+                ));
+            }
+            let curtail_ok = (l.regen_curtail_start_v == f64::INFINITY
+                && l.regen_curtail_end_v == f64::INFINITY)
+                || (l.regen_curtail_start_v.is_finite()
+                    && l.regen_curtail_start_v > 0.0
+                    && l.regen_curtail_end_v.is_finite()
+                    && l.regen_curtail_end_v > l.regen_curtail_start_v);
+            if !curtail_ok {
+                return Err(invalid(
+                    what,
+                    "need 0 < regen_curtail_start_v < regen_curtail_end_v (or both infinite)",
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,1030 @@
+//! Newton-Raphson power flow on nodal current equations (domain.md sections 3, 3b).
+//!
+//! Unknowns: the voltages of all nodes except the reference. Residual: at every node
+//! the sum of currents leaving it into branches, leakage and devices (KCL). Each device
+//! is continuous and piecewise smooth; the Jacobian uses the derivative of the piece
+//! active at the current iterate (a semismooth Newton / active-set method).
+//!
+//! Safeguards (domain.md section 3b, plus what the property tests found):
+//! - backtracking (Armijo) line search on the squared current residual, used from the
+//!   `line_search_from_iteration`-th iteration on, for large steps, and whenever the
+//!   full step leaves the domain of a constant-power train (u <= `min_train_voltage_v`)
+//!   or the physical voltage box (`voltage_box_factor`);
+//! - kink stepping: a step that would carry a device into a piece where Newton goes
+//!   blind or astray (regeneration fully curtailed, traction cut off, inverter at its
+//!   power limit) stops just short of the kink first;
+//! - anti-chatter: a device whose piece switched more than `max_switches_before_relax`
+//!   times in one solve gets, in the Jacobian only, the mean of the slopes of the two
+//!   pieces it toggles between (an element of the generalised Jacobian). That ends the
+//!   discrete cycle; the residual always uses the exact characteristic, so an accepted
+//!   solution satisfies the exact model;
+//! - fallbacks: warm start, then flat start, then a secant variant (constant-power
+//!   sinks linearised by their secant conductance i/u >= 0 instead of the negative
+//!   tangent, acceptance by validity only: a current-injection-like iteration that
+//!   can cross the residual hills the descent test refuses);
+//! - convergence needs the raw (unclamped, not line-searched) Newton update below
+//!   `voltage_tolerance_rel` times the voltage scale, and every node's KCL residual
+//!   below `kcl_tolerance_a`;
+//! - a leakage conductance from every node to the reference keeps the network regular
+//!   when it floats (every substation blocked).
+//!
+//! Voltage collapse (domain.md section 3: scale the demands until a solution exists):
+//! if every direct attempt fails, all motoring demands get a common scale factor,
+//! raised from 0 by continuation, each step warm-started from the last feasible scale
+//! (step doubled after a success, halved after a failure; a bisection that always
+//! starts from the nearest feasible point, so it follows the physical branch). Reaching
+//! 1 gives a normal solution; otherwise the last feasible scale, found to
+//! `collapse_fraction_tolerance`, is reported as `served_fraction` with
+//! `voltage_collapse` set and the unserved power per train.
+
+use super::PowerFlowError;
+use super::device::{Piece, Point, SubModel, TrainModel};
+use super::linear::{DenseLu, LinearSolverKind, NO_SLOT, Singular, SparseLu};
+use super::network::{Network, TrainInjection};
+use super::solution::{
+    PowerBalance, PowerFlowSolution, SubstationResult, SubstationState, TrainResult, TrainState,
+};
+
+/// Numerical settings of the power-flow solver.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SolverParameters {
+    pub linear_solver: LinearSolverKind,
+    /// `Auto` uses the dense LU up to this many unknowns (domain.md 3b: dense LU is only
+    /// reasonable up to about 50 nodes).
+    pub dense_max_unknowns: usize,
+    pub max_iterations: usize,
+    /// Convergence: raw Newton update `max |dV|` below this times `max(1 V, max |V|)`.
+    pub voltage_tolerance_rel: f64,
+    /// Convergence: KCL residual below this at every node.
+    pub kcl_tolerance_a: f64,
+    /// Line search always on from this (1-based) iteration.
+    pub line_search_from_iteration: usize,
+    /// Line search also on when `max |dV|` exceeds this times the reference voltage.
+    pub line_search_large_step_rel: f64,
+    /// Armijo sufficient-decrease constant.
+    pub line_search_armijo: f64,
+    /// Step shrink factor per backtrack.
+    pub line_search_shrink: f64,
+    /// Smallest step fraction tried.
+    pub line_search_min_step: f64,
+    /// The step is scaled (as a whole) so that `max |dV|` is at most this times the
+    /// reference voltage.
+    pub max_step_rel: f64,
+    /// Dead-zone step limiter: a train closer than this fraction of its derating or
+    /// curtailment band to the dead-zone kink may step across it.
+    pub kink_tolerance_rel: f64,
+    /// Every device voltage of a solution is bounded by the largest source voltage
+    /// (no-load, inversion threshold, regen curtailment end). Trial points beyond this
+    /// factor times that bound are rejected by the line search.
+    pub voltage_box_factor: f64,
+    /// Fail an attempt after this many consecutive full steps out of the box.
+    pub box_exit_limit: usize,
+    /// Continuation after a failed direct solve: first increment of the demand scale.
+    pub continuation_initial_step: f64,
+    /// Piece switches of one device before its Jacobian slope is relaxed.
+    pub max_switches_before_relax: u32,
+    /// Give up after this many consecutive iterations without residual decrease.
+    pub stall_limit: usize,
+    /// Conductance from every non-reference node to the reference (S).
+    pub leakage_conductance_s: f64,
+    /// Constant-power pieces are undefined at or below this train voltage.
+    pub min_train_voltage_v: f64,
+    /// Collapse continuation stops when its demand-scale step falls below this.
+    pub collapse_fraction_tolerance: f64,
+    /// Limit on continuation steps after a failed direct solve.
+    pub max_continuation_steps: usize,
+    /// Flat start: each train is a weak source of the reference voltage behind this
+    /// resistance, so that islands without a substation start near line voltage.
+    pub flat_start_train_resistance_ohm: f64,
+    /// Accepted solutions must close the power balance to this relative error.
+    pub balance_tolerance_rel: f64,
+}
+
+impl Default for SolverParameters {
+    fn default() -> Self {
+        Self {
+            linear_solver: LinearSolverKind::Auto,
+            dense_max_unknowns: 40,
+            max_iterations: 60,
+            voltage_tolerance_rel: 1e-6,
+            kcl_tolerance_a: 1e-7,
+            line_search_from_iteration: 4,
+            line_search_large_step_rel: 0.1,
+            line_search_armijo: 1e-4,
+            line_search_shrink: 0.5,
+            line_search_min_step: 1.0 / 1024.0,
+            max_step_rel: 0.5,
+            kink_tolerance_rel: 1e-3,
+            voltage_box_factor: 1.25,
+            box_exit_limit: 3,
+            continuation_initial_step: 0.25,
+            max_switches_before_relax: 6,
+            stall_limit: 10,
+            // 1e-8 S at 2 kV leaks 20 uA per node: negligible against train currents,
+            // large enough to keep a floating network's Jacobian well defined.
+            leakage_conductance_s: 1e-8,
+            min_train_voltage_v: 1.0,
+            collapse_fraction_tolerance: 1e-4,
+            max_continuation_steps: 100,
+            flat_start_train_resistance_ohm: 1e4,
+            balance_tolerance_rel: 1e-6,
+        }
+    }
+}
+
+/// Matrix slots of a two-terminal element: (a,a), (b,b), (a,b), (b,a).
+#[derive(Debug, Clone, Copy)]
+struct Stamp {
+    slots: [usize; 4],
+}
+
+impl Stamp {
+    #[inline]
+    fn add(&self, values: &mut [f64], g: f64) {
+        let [aa, bb, ab, ba] = self.slots;
+        if aa != NO_SLOT {
+            values[aa] += g;
+        }
+        if bb != NO_SLOT {
+            values[bb] += g;
+        }
+        if ab != NO_SLOT {
+            values[ab] -= g;
+        }
+        if ba != NO_SLOT {
+            values[ba] -= g;
+        }
+    }
+}
+
+/// Linear-algebra backend and matrix layout.
+#[derive(Debug, Default)]
+struct Linear {
+    use_dense: bool,
+    dense: DenseLu,
+    sparse: SparseLu,
+    values: Vec<f64>,
+    /// node -> unknown index (NO_SLOT for the reference).
+    unk: Vec<usize>,
+    /// unknown index -> node.
+    node_of: Vec<usize>,
+    diag: Vec<usize>,
+    branch_st: Vec<Stamp>,
+    /// Substations first, then trains.
+    dev_st: Vec<Stamp>,
+}
+
+impl Linear {
+    fn build(&mut self, net: &Network, trains: &[TrainInjection], params: &SolverParameters) {
+        let n = net.node_count;
+        self.unk.clear();
+        self.node_of.clear();
+        for node in 0..n {
+            if node == net.reference_node {
+                self.unk.push(NO_SLOT);
+            } else {
+                self.unk.push(self.node_of.len());
+                self.node_of.push(node);
+            }
+        }
+        let m = self.node_of.len();
+        self.use_dense = match params.linear_solver {
+            LinearSolverKind::Dense => true,
+            LinearSolverKind::Sparse => false,
+            LinearSolverKind::Auto => m <= params.dense_max_unknowns,
+        };
+        let pairs = net
+            .branches
+            .iter()
+            .map(|b| (b.from, b.to))
+            .chain(net.substations.iter().map(|s| (s.pos_node, s.neg_node)))
+            .chain(trains.iter().map(|t| (t.pos_node, t.neg_node)));
+        if self.use_dense {
+            self.dense.set_size(m);
+        } else {
+            self.sparse.begin(m);
+            for (a, b) in pairs.clone() {
+                let (ua, ub) = (self.unk[a], self.unk[b]);
+                if ua != NO_SLOT && ub != NO_SLOT {
+                    self.sparse.add_entry(ua, ub);
+                    self.sparse.add_entry(ub, ua);
+                }
+            }
+            self.sparse.finish();
+        }
+        let slot = |this: &Self, r: usize, c: usize| -> usize {
+            if r == NO_SLOT || c == NO_SLOT {
+                NO_SLOT
+            } else if this.use_dense {
+                this.dense.slot(r, c)
+            } else {
+                this.sparse.slot(r, c)
+            }
+        };
+        let stamp = |this: &Self, a: usize, b: usize| -> Stamp {
+            let (ua, ub) = (this.unk[a], this.unk[b]);
+            Stamp {
+                slots: [
+                    slot(this, ua, ua),
+                    slot(this, ub, ub),
+                    slot(this, ua, ub),
+                    slot(this, ub, ua),
+                ],
+            }
+        };
+        let mut diag = std::mem::take(&mut self.diag);
+        diag.clear();
+        diag.extend((0..m).map(|k| slot(self, k, k)));
+        self.diag = diag;
+        let mut bst = std::mem::take(&mut self.branch_st);
+        bst.clear();
+        bst.extend(net.branches.iter().map(|b| stamp(self, b.from, b.to)));
+        self.branch_st = bst;
+        let mut dst = std::mem::take(&mut self.dev_st);
+        dst.clear();
+        dst.extend(
+            net.substations
+                .iter()
+                .map(|s| stamp(self, s.pos_node, s.neg_node)),
+        );
+        dst.extend(trains.iter().map(|t| stamp(self, t.pos_node, t.neg_node)));
+        self.dev_st = dst;
+        let len = if self.use_dense {
+            self.dense.value_len()
+        } else {
+            self.sparse.value_len()
+        };
+        self.values.clear();
+        self.values.resize(len, 0.0);
+    }
+
+    /// Starts an assembly: zero values, add leakage and branch conductances.
+    fn assemble_base(&mut self, net: &Network, leak: f64) {
+        self.values.fill(0.0);
+        for &d in &self.diag {
+            self.values[d] += leak;
+        }
+        for (st, b) in self.branch_st.iter().zip(&net.branches) {
+            st.add(&mut self.values, 1.0 / b.resistance_ohm);
+        }
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) -> Result<(), Singular> {
+        if self.use_dense {
+            self.dense.solve(&self.values, rhs)
+        } else {
+            self.sparse.solve(&self.values, rhs)
+        }
+    }
+}
+
+/// Residual evaluation at one voltage vector.
+#[derive(Debug, Clone, Default)]
+struct Eval {
+    v: Vec<f64>,
+    f: Vec<f64>,
+    pts: Vec<Point>,
+    /// Sum of squared residuals over the unknown nodes.
+    merit: f64,
+    /// Largest |residual| over all nodes.
+    max_f: f64,
+    valid: bool,
+    /// Some device voltage exceeds `Problem::u_cap`.
+    out_of_box: bool,
+}
+
+/// Immutable description of one Newton problem (network, trains, scaled models).
+struct Problem<'a> {
+    net: &'a Network,
+    trains: &'a [TrainInjection],
+    subs: &'a [SubModel],
+    tms: &'a [TrainModel],
+    params: &'a SolverParameters,
+    v_ref: f64,
+    /// Bound on |device voltage| (see `voltage_cap`).
+    u_cap: f64,
+}
+
+impl Problem<'_> {
+    fn dev_nodes(&self, k: usize) -> (usize, usize) {
+        let ns = self.subs.len();
+        if k < ns {
+            let s = &self.net.substations[k];
+            (s.pos_node, s.neg_node)
+        } else {
+            let t = &self.trains[k - ns];
+            (t.pos_node, t.neg_node)
+        }
+    }
+
+    fn piece_slope(&self, k: usize, piece: Piece, u: f64) -> f64 {
+        let ns = self.subs.len();
+        if k < ns {
+            self.subs[k].piece_eval(piece, u).1
+        } else {
+            self.tms[k - ns].piece_eval(piece, u).1
+        }
+    }
+
+    /// Fills `e.f`, `e.pts`, `e.merit`, `e.max_f`, `e.valid` from `e.v`.
+    fn evaluate(&self, unk: &[usize], e: &mut Eval) {
+        let net = self.net;
+        let r = net.reference_node;
+        let leak = self.params.leakage_conductance_s;
+        let umin = self.params.min_train_voltage_v;
+        e.f.clear();
+        e.f.resize(net.node_count, 0.0);
+        e.pts.clear();
+        e.valid = true;
+        e.out_of_box = false;
+        let cap = self.u_cap;
+        for i in 0..net.node_count {
+            if i != r {
+                let c = leak * e.v[i];
+                e.f[i] += c;
+                e.f[r] -= c;
+            }
+        }
+        for b in &net.branches {
+            let c = (e.v[b.from] - e.v[b.to]) / b.resistance_ohm;
+            e.f[b.from] += c;
+            e.f[b.to] -= c;
+        }
+        for (s, m) in net.substations.iter().zip(self.subs) {
+            let u = e.v[s.pos_node] - e.v[s.neg_node];
+            e.out_of_box |= u.abs() > cap;
+            let pt = m.eval(u);
+            e.f[s.pos_node] += pt.i;
+            e.f[s.neg_node] -= pt.i;
+            e.pts.push(pt);
+        }
+        for (t, m) in self.trains.iter().zip(self.tms) {
+            let u = e.v[t.pos_node] - e.v[t.neg_node];
+            e.out_of_box |= u.abs() > cap;
+            match m.eval(u, umin) {
+                Some(pt) => {
+                    e.f[t.pos_node] += pt.i;
+                    e.f[t.neg_node] -= pt.i;
+                    e.pts.push(pt);
+                }
+                None => {
+                    e.valid = false;
+                    e.pts.push(Point {
+                        i: 0.0,
+                        g: 0.0,
+                        piece: Piece::TrIdle,
+                    });
+                }
+            }
+        }
+        let mut merit = 0.0;
+        let mut max_f: f64 = 0.0;
+        for (i, &fi) in e.f.iter().enumerate() {
+            if unk[i] != NO_SLOT {
+                merit += fi * fi;
+            }
+            max_f = max_f.max(fi.abs());
+        }
+        if !(merit.is_finite() && e.valid && !e.out_of_box) {
+            e.valid = false;
+            merit = f64::INFINITY;
+        }
+        e.merit = merit;
+        e.max_f = max_f;
+    }
+}
+
+/// Why one Newton attempt failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fail {
+    Singular,
+    InvalidStart,
+    NoValidStep,
+    Stalled,
+    /// The Newton direction kept leaving the physical voltage box (a spurious root of
+    /// constant-power devices at infinite voltage).
+    Diverged,
+    MaxIterations,
+}
+
+/// Mutable Newton state, kept between solves to avoid reallocations.
+#[derive(Debug, Default)]
+struct NewtonState {
+    cur: Eval,
+    trial: Eval,
+    d: Vec<f64>,
+    switches: Vec<u32>,
+    other: Vec<Piece>,
+    /// Iterations of the last attempt (successful or not).
+    last_iterations: usize,
+}
+
+impl NewtonState {
+    fn trial_at(&mut self, prob: &Problem, lin: &Linear, alpha: f64) {
+        let t = &mut self.trial;
+        t.v.clear();
+        t.v.extend(self.cur.v.iter().enumerate().map(|(i, &v)| {
+            let k = lin.unk[i];
+            if k == NO_SLOT {
+                0.0
+            } else {
+                v + alpha * self.d[k]
+            }
+        }));
+        prob.evaluate(&lin.unk, t);
+    }
+
+    /// Applies the kink-stepping limiters of every device to the step `self.d`.
+    fn dead_zone_cap(&self, prob: &Problem, lin: &Linear, mut alpha: f64) -> f64 {
+        let du_of = |node: usize| {
+            let k = lin.unk[node];
+            if k == NO_SLOT { 0.0 } else { self.d[k] }
+        };
+        let tol = prob.params.kink_tolerance_rel;
+        for (t, m) in prob.trains.iter().zip(prob.tms) {
+            let u = self.cur.v[t.pos_node] - self.cur.v[t.neg_node];
+            let du = du_of(t.pos_node) - du_of(t.neg_node);
+            alpha = m.dead_zone_cap(u, du, alpha, tol);
+        }
+        for (s, m) in prob.net.substations.iter().zip(prob.subs) {
+            let u = self.cur.v[s.pos_node] - self.cur.v[s.neg_node];
+            let du = du_of(s.pos_node) - du_of(s.neg_node);
+            alpha = m.limit_entry_cap(u, du, alpha, tol * (m.u_limit - m.uth).max(1.0));
+        }
+        alpha
+    }
+
+    /// Newton-Raphson from `start` (full node vector). On success `self.cur` holds the
+    /// accepted solution; returns the iteration count.
+    fn run(
+        &mut self,
+        prob: &Problem,
+        lin: &mut Linear,
+        start: &[f64],
+        secant: bool,
+    ) -> Result<usize, Fail> {
+        let p = prob.params;
+        let ndev = prob.subs.len() + prob.tms.len();
+        self.cur.v.clear();
+        self.cur.v.extend_from_slice(start);
+        self.cur.v[prob.net.reference_node] = 0.0;
+        self.switches.clear();
+        self.switches.resize(ndev, 0);
+        self.other.clear();
+        self.other.resize(ndev, Piece::TrIdle);
+        self.last_iterations = 0;
+        prob.evaluate(&lin.unk, &mut self.cur);
+        if !self.cur.valid {
+            return Err(Fail::InvalidStart);
+        }
+        let mut stall = 0;
+        let mut box_hits = 0;
+        for it in 1..=p.max_iterations {
+            self.last_iterations = it;
+            // Jacobian at the current iterate.
+            lin.assemble_base(prob.net, p.leakage_conductance_s);
+            for k in 0..ndev {
+                let pt = self.cur.pts[k];
+                let mut g = pt.g;
+                if self.switches[k] > p.max_switches_before_relax && self.other[k] != pt.piece {
+                    let (a, b) = prob.dev_nodes(k);
+                    let u = self.cur.v[a] - self.cur.v[b];
+                    let g2 = prob.piece_slope(k, self.other[k], u);
+                    if g2.is_finite() {
+                        g = 0.5 * (g + g2);
+                    }
+                }
+                if secant && g < 0.0 {
+                    // Secant conductance i/u of a constant-power sink instead of its
+                    // negative tangent (current-injection style; keeps J an M-matrix).
+                    let (a, b) = prob.dev_nodes(k);
+                    let u = self.cur.v[a] - self.cur.v[b];
+                    g = if u > 0.0 { (pt.i / u).max(0.0) } else { 0.0 };
+                }
+                lin.dev_st[k].add(&mut lin.values, g);
+            }
+            self.d.clear();
+            self.d.extend(lin.node_of.iter().map(|&i| -self.cur.f[i]));
+            lin.solve(&mut self.d).map_err(|_| Fail::Singular)?;
+
+            let raw = self.d.iter().fold(0.0f64, |a, &x| a.max(x.abs()));
+            let vscale = self.cur.v.iter().fold(1.0f64, |a, &x| a.max(x.abs()));
+            let max_step = p.max_step_rel * prob.v_ref;
+            let mut alpha = if raw > max_step { max_step / raw } else { 1.0 };
+            alpha = self.dead_zone_cap(prob, lin, alpha);
+            let use_ls = it >= p.line_search_from_iteration
+                || raw > p.line_search_large_step_rel * prob.v_ref;
+            self.trial_at(prob, lin, alpha);
+            if self.trial.out_of_box {
+                box_hits += 1;
+                if box_hits >= p.box_exit_limit {
+                    return Err(Fail::Diverged);
+                }
+            } else {
+                box_hits = 0;
+            }
+            // Acceptance: Armijo on the squared residual in line-search mode; in secant
+            // mode only validity (the secant iteration may have to climb a residual hill
+            // between a kink and the solution, which a descent test would refuse).
+            let m0 = self.cur.merit;
+            let accept = |alpha: f64, t: &Eval| {
+                t.valid
+                    && (secant
+                        || !use_ls
+                        || t.merit <= (1.0 - 2.0 * p.line_search_armijo * alpha) * m0)
+            };
+            if !accept(alpha, &self.trial) {
+                let mut best = (self.trial.merit, alpha);
+                while !accept(alpha, &self.trial) {
+                    alpha *= p.line_search_shrink;
+                    if alpha < p.line_search_min_step {
+                        break;
+                    }
+                    self.trial_at(prob, lin, alpha);
+                    if self.trial.valid && self.trial.merit < best.0 {
+                        best = (self.trial.merit, alpha);
+                    }
+                }
+                if !accept(alpha, &self.trial) {
+                    // No sufficient decrease: take the best valid trial (non-monotone).
+                    if !best.0.is_finite() {
+                        return Err(Fail::NoValidStep);
+                    }
+                    self.trial_at(prob, lin, best.1);
+                }
+            }
+            if self.trial.merit >= self.cur.merit {
+                stall += 1;
+            } else {
+                stall = 0;
+            }
+            for k in 0..ndev {
+                let (old, new) = (self.cur.pts[k].piece, self.trial.pts[k].piece);
+                if old != new {
+                    self.switches[k] += 1;
+                    self.other[k] = old;
+                }
+            }
+            std::mem::swap(&mut self.cur, &mut self.trial);
+            if raw <= p.voltage_tolerance_rel * vscale && self.cur.max_f <= p.kcl_tolerance_a {
+                return Ok(it);
+            }
+            if stall >= p.stall_limit {
+                return Err(Fail::Stalled);
+            }
+        }
+        Err(Fail::MaxIterations)
+    }
+}
+
+/// Traction power-flow solver with reusable workspaces (one per thread).
+#[derive(Debug, Default)]
+pub struct PowerFlowSolver {
+    params: SolverParameters,
+    lin: Linear,
+    st: NewtonState,
+    subs: Vec<SubModel>,
+    tms: Vec<TrainModel>,
+    lo_v: Vec<f64>,
+}
+
+impl PowerFlowSolver {
+    pub fn new(params: SolverParameters) -> Self {
+        Self {
+            params,
+            ..Default::default()
+        }
+    }
+
+    pub fn params(&self) -> &SolverParameters {
+        &self.params
+    }
+
+    /// Solves the network with the given trains. `warm_start`: node voltages of a
+    /// previous solution of a network with the same node numbering (e.g.
+    /// `PowerFlowSolution::node_voltages_v`); its length must equal `node_count`.
+    pub fn solve(
+        &mut self,
+        net: &Network,
+        trains: &[TrainInjection],
+        warm_start: Option<&[f64]>,
+    ) -> Result<PowerFlowSolution, PowerFlowError> {
+        net.validate(trains)?;
+        if let Some(w) = warm_start {
+            if w.len() != net.node_count {
+                return Err(PowerFlowError::WarmStartLength {
+                    expected: net.node_count,
+                    got: w.len(),
+                });
+            }
+            if w.iter().any(|x| !x.is_finite()) {
+                return Err(PowerFlowError::InvalidParameter {
+                    what: "warm start".into(),
+                    reason: "voltages must be finite".into(),
+                });
+            }
+        }
+        let params = self.params.clone();
+        self.lin.build(net, trains, &params);
+        self.subs.clear();
+        self.subs
+            .extend(net.substations.iter().map(|s| SubModel::new(&s.kind)));
+        let v_ref = reference_voltage(net, trains);
+        let flat = self.flat_start(net, trains, &params, v_ref)?;
+
+        let u_cap = voltage_cap(net, trains) * params.voltage_box_factor;
+        let mut ctx = Ctx {
+            net,
+            trains,
+            params: &params,
+            v_ref,
+            u_cap,
+            total: 0,
+        };
+
+        // Full demand: Newton from the warm start, then from the flat start, then the
+        // secant variant from the flat start.
+        let mut last_fail = Fail::MaxIterations;
+        let tries = warm_start
+            .into_iter()
+            .map(|w| (w, false))
+            .chain([(flat.as_slice(), false), (flat.as_slice(), true)]);
+        for (start, secant) in tries {
+            match self.attempt(&mut ctx, 1.0, start, secant) {
+                Ok(it) => return self.build_solution(&ctx, 1.0, false, it),
+                Err(f) => last_fail = f,
+            }
+        }
+        let fail_err = |f: Fail, total: usize, max_f: f64| match f {
+            Fail::Singular => PowerFlowError::SingularSystem,
+            _ => PowerFlowError::NoConvergence {
+                iterations: total,
+                max_kcl_residual_a: max_f,
+            },
+        };
+        if !trains.iter().any(|t| t.requested_power_w > 0.0) {
+            return Err(fail_err(last_fail, ctx.total, self.st.cur.max_f));
+        }
+
+        // Continuation on a common scale of all motoring demands, from zero up, each
+        // step warm-started from the last feasible one; the step doubles after a success
+        // and halves after a failure. Reaching 1 means the direct attempt only missed the
+        // physical branch; stopping short is a voltage collapse, and the last feasible
+        // scale is the served fraction (domain.md section 3: scale the demands until a
+        // solution exists, report the unserved power).
+        let mut lo_it = match self
+            .attempt(&mut ctx, 0.0, &flat, false)
+            .or_else(|_| self.attempt(&mut ctx, 0.0, &flat, true))
+        {
+            Ok(it) => it,
+            Err(f) => return Err(fail_err(f, ctx.total, self.st.cur.max_f)),
+        };
+        let mut lo_v = std::mem::take(&mut self.lo_v);
+        lo_v.clear();
+        lo_v.extend_from_slice(&self.st.cur.v);
+        let mut lo = 0.0f64;
+        let mut h = params.continuation_initial_step;
+        let mut steps = 0;
+        while lo < 1.0
+            && h >= params.collapse_fraction_tolerance
+            && steps < params.max_continuation_steps
+        {
+            steps += 1;
+            let lam = (lo + h).min(1.0);
+            let r = self
+                .attempt(&mut ctx, lam, &lo_v, false)
+                .or_else(|_| self.attempt(&mut ctx, lam, &lo_v, true));
+            match r {
+                Ok(it) => {
+                    lo = lam;
+                    lo_it = it;
+                    lo_v.clear();
+                    lo_v.extend_from_slice(&self.st.cur.v);
+                    h *= 2.0;
+                }
+                Err(_) => h *= 0.5,
+            }
+        }
+        // Re-establish the accepted state at `lo`.
+        self.set_scale(trains, lo);
+        self.st.cur.v.clear();
+        self.st.cur.v.extend_from_slice(&lo_v);
+        self.lo_v = lo_v;
+        let prob = ctx.problem(&self.subs, &self.tms);
+        prob.evaluate(&self.lin.unk, &mut self.st.cur);
+        self.build_solution(&ctx, lo, lo < 1.0, lo_it)
+    }
+
+    /// One Newton attempt with motoring demands scaled by `scale`.
+    fn attempt(
+        &mut self,
+        ctx: &mut Ctx,
+        scale: f64,
+        start: &[f64],
+        secant: bool,
+    ) -> Result<usize, Fail> {
+        self.set_scale(ctx.trains, scale);
+        let prob = ctx.problem(&self.subs, &self.tms);
+        let r = self.st.run(&prob, &mut self.lin, start, secant);
+        ctx.total += self.st.last_iterations;
+        r
+    }
+
+    /// Train models with motoring demands scaled by `scale`.
+    fn set_scale(&mut self, trains: &[TrainInjection], scale: f64) {
+        self.tms.clear();
+        self.tms.extend(trains.iter().map(|t| TrainModel {
+            p: if t.requested_power_w > 0.0 {
+                t.requested_power_w * scale
+            } else {
+                t.requested_power_w
+            },
+            limits: t.limits,
+        }));
+    }
+
+    /// Linear start: substations as E behind Rs (ignoring the diodes), trains as weak
+    /// sources of `v_ref`, plus leakage.
+    fn flat_start(
+        &mut self,
+        net: &Network,
+        trains: &[TrainInjection],
+        params: &SolverParameters,
+        v_ref: f64,
+    ) -> Result<Vec<f64>, PowerFlowError> {
+        let lin = &mut self.lin;
+        lin.assemble_base(net, params.leakage_conductance_s);
+        let mut rhs = vec![0.0; lin.node_of.len()];
+        let mut inject = |node: usize, c: f64| {
+            let k = lin.unk[node];
+            if k != NO_SLOT {
+                rhs[k] += c;
+            }
+        };
+        for s in &net.substations {
+            let g = 1.0 / s.kind.internal_resistance_ohm();
+            let c = s.kind.no_load_v() * g;
+            inject(s.pos_node, c);
+            inject(s.neg_node, -c);
+        }
+        let gt = 1.0 / params.flat_start_train_resistance_ohm;
+        for t in trains {
+            inject(t.pos_node, v_ref * gt);
+            inject(t.neg_node, -v_ref * gt);
+        }
+        let ns = net.substations.len();
+        for (k, s) in net.substations.iter().enumerate() {
+            lin.dev_st[k].add(&mut lin.values, 1.0 / s.kind.internal_resistance_ohm());
+        }
+        for k in 0..trains.len() {
+            lin.dev_st[ns + k].add(&mut lin.values, gt);
+        }
+        lin.solve(&mut rhs)
+            .map_err(|_| PowerFlowError::SingularSystem)?;
+        let mut flat = vec![0.0; net.node_count];
+        for (k, &node) in lin.node_of.iter().enumerate() {
+            flat[node] = rhs[k];
+        }
+        Ok(flat)
+    }
+
+    fn build_solution(
+        &self,
+        ctx: &Ctx,
+        served_fraction: f64,
+        voltage_collapse: bool,
+        iterations: usize,
+    ) -> Result<PowerFlowSolution, PowerFlowError> {
+        let (net, trains, params) = (ctx.net, ctx.trains, ctx.params);
+        let total_iterations = ctx.total;
+        let e = &self.st.cur;
+        let v = &e.v;
+        if e.max_f > params.kcl_tolerance_a.max(1e-6) || !e.valid {
+            return Err(PowerFlowError::NoConvergence {
+                iterations: total_iterations,
+                max_kcl_residual_a: e.max_f,
+            });
+        }
+        let mut conductor_loss_w = 0.0;
+        let branch_currents_a: Vec<f64> = net
+            .branches
+            .iter()
+            .map(|b| {
+                let c = (v[b.from] - v[b.to]) / b.resistance_ohm;
+                conductor_loss_w += c * c * b.resistance_ohm;
+                c
+            })
+            .collect();
+        let leakage_loss_w: f64 = (0..net.node_count)
+            .filter(|&i| i != net.reference_node)
+            .map(|i| params.leakage_conductance_s * v[i] * v[i])
+            .sum();
+
+        let mut substations = Vec::with_capacity(net.substations.len());
+        let (mut src, mut internal, mut inv_loss, mut returned) = (0.0, 0.0, 0.0, 0.0);
+        for (k, (s, m)) in net.substations.iter().zip(&self.subs).enumerate() {
+            let u = v[s.pos_node] - v[s.neg_node];
+            let pt = e.pts[k];
+            let current_a = -pt.i;
+            let internal_loss_w = current_a * current_a * m.rs;
+            let (state, source_power_w, returned_power_w, inversion_loss_w) = match pt.piece {
+                Piece::SubConducting => (SubstationState::Conducting, m.e * current_a, 0.0, 0.0),
+                Piece::SubInverting | Piece::SubAtLimit => {
+                    // DC power behind Rs: (u - I Rs) I.
+                    let pdc = u * pt.i - internal_loss_w;
+                    let st = if pt.piece == Piece::SubAtLimit {
+                        SubstationState::AtLimit
+                    } else {
+                        SubstationState::Inverting
+                    };
+                    (st, 0.0, m.eta * pdc, (1.0 - m.eta) * pdc)
+                }
+                _ => (SubstationState::Blocked, 0.0, 0.0, 0.0),
+            };
+            src += source_power_w;
+            internal += internal_loss_w;
+            inv_loss += inversion_loss_w;
+            returned += returned_power_w;
+            substations.push(SubstationResult {
+                id: s.id.clone(),
+                voltage_v: u,
+                current_a,
+                power_w: u * current_a,
+                source_power_w,
+                internal_loss_w,
+                returned_power_w,
+                inversion_loss_w,
+                state,
+            });
+        }
+
+        let ns = net.substations.len();
+        let mut out_trains = Vec::with_capacity(trains.len());
+        let (mut regen, mut traction, mut curtailed, mut unserved) = (0.0, 0.0, 0.0, 0.0);
+        for (k, (t, m)) in trains.iter().zip(&self.tms).enumerate() {
+            let u = v[t.pos_node] - v[t.neg_node];
+            let pt = e.pts[ns + k];
+            let delivered = u * pt.i;
+            let curtailed_power_w = m.curtailed_w(pt.piece, u, pt.i);
+            let unserved_power_w = if t.requested_power_w > 0.0 {
+                (t.requested_power_w - delivered).max(0.0)
+            } else {
+                0.0
+            };
+            if delivered >= 0.0 {
+                traction += delivered;
+            } else {
+                regen -= delivered;
+            }
+            curtailed += curtailed_power_w;
+            unserved += unserved_power_w;
+            let state = match pt.piece {
+                Piece::TrFull => TrainState::Motoring,
+                Piece::TrDerated => TrainState::Derated,
+                Piece::TrCutOff => TrainState::CutOff,
+                Piece::TrCurrentLimited => TrainState::CurrentLimited,
+                Piece::RgFull => TrainState::Regenerating,
+                Piece::RgCurtailed => TrainState::Curtailed,
+                Piece::RgZero => TrainState::FullyCurtailed,
+                _ => TrainState::Idle,
+            };
+            out_trains.push(TrainResult {
+                voltage_v: u,
+                current_a: pt.i,
+                requested_power_w: t.requested_power_w,
+                delivered_power_w: delivered,
+                curtailed_power_w,
+                unserved_power_w,
+                state,
+            });
+        }
+
+        let supply_w = src + regen;
+        let demand_w =
+            traction + conductor_loss_w + internal + inv_loss + returned + leakage_loss_w;
+        // Relative to the gross power of the step: with every substation blocked the net
+        // supply is only the leakage, while megawatts are burned on board.
+        let gross = (supply_w.max(demand_w) + curtailed).max(1.0);
+        let relative_error = (supply_w - demand_w).abs() / gross;
+        if relative_error > params.balance_tolerance_rel {
+            return Err(PowerFlowError::BalanceMismatch {
+                supply_w,
+                demand_w,
+                relative_error,
+            });
+        }
+        Ok(PowerFlowSolution {
+            node_voltages_v: v.clone(),
+            branch_currents_a,
+            substations,
+            trains: out_trains,
+            conductor_loss_w,
+            substation_internal_loss_w: internal,
+            inversion_loss_w: inv_loss,
+            returned_power_w: returned,
+            leakage_loss_w,
+            rectifier_source_power_w: src,
+            regen_delivered_w: regen,
+            traction_consumed_w: traction,
+            curtailed_power_w: curtailed,
+            unserved_power_w: unserved,
+            served_fraction,
+            voltage_collapse,
+            iterations,
+            total_iterations,
+            max_kcl_residual_a: e.max_f,
+            balance: PowerBalance {
+                supply_w,
+                demand_w,
+                relative_error,
+            },
+            linear_solver: if self.lin.use_dense {
+                LinearSolverKind::Dense
+            } else {
+                LinearSolverKind::Sparse
+            },
+        })
+    }
+}
+
+/// Per-solve context shared by all Newton attempts.
+struct Ctx<'a> {
+    net: &'a Network,
+    trains: &'a [TrainInjection],
+    params: &'a SolverParameters,
+    v_ref: f64,
+    u_cap: f64,
+    /// Newton iterations of all attempts so far.
+    total: usize,
+}
+
+impl<'a> Ctx<'a> {
+    fn problem<'b>(&'b self, subs: &'b [SubModel], tms: &'b [TrainModel]) -> Problem<'b> {
+        Problem {
+            net: self.net,
+            trains: self.trains,
+            subs,
+            tms,
+            params: self.params,
+            v_ref: self.v_ref,
+            u_cap: self.u_cap,
+        }
+    }
+}
+
+/// Largest source voltage a device can see: substation no-load and inversion
+/// thresholds, trains' regeneration curtailment end. Infinite when a regenerating
+/// train has no curtailment (nothing then bounds the voltage).
+fn voltage_cap(net: &Network, trains: &[TrainInjection]) -> f64 {
+    let mut cap: f64 = 0.0;
+    for s in &net.substations {
+        cap = cap.max(s.kind.no_load_v());
+        if let super::network::SubstationKind::Reversible {
+            inversion_threshold_v,
+            ..
+        } = s.kind
+        {
+            cap = cap.max(inversion_threshold_v);
+        }
+    }
+    for t in trains {
+        if t.requested_power_w < 0.0 {
+            if !t.limits.has_regen_curtailment() {
+                return f64::INFINITY;
+            }
+            cap = cap.max(t.limits.regen_curtail_end_v);
+        }
+        cap = cap.max(t.limits.traction_full_v);
+    }
+    if cap > 0.0 { cap } else { f64::INFINITY }
+}
+
+/// Voltage scale of the problem: mean substation no-load voltage; without substations
+/// the trains' regen curtailment start or full-traction voltage; else 1 V.
+fn reference_voltage(net: &Network, trains: &[TrainInjection]) -> f64 {
+    if !net.substations.is_empty() {
+        let sum: f64 = net.substations.iter().map(|s| s.kind.no_load_v()).sum();
+        return sum / net.substations.len() as f64;
+    }
+    trains
+        .iter()
+        .map(|t| {
+            if t.limits.has_regen_curtailment() {
+                t.limits.regen_curtail_start_v
+            } else {
+                t.limits.traction_full_v
+            }
+        })
+        .fold(0.0f64, f64::max)
+        .max(1.0)
+}
+
+/// One-shot solve with a fresh solver.
+pub fn solve(
+    net: &Network,
+    trains: &[TrainInjection],
+    params: &SolverParameters,
+    warm_start: Option<&[f64]>,
+) -> Result<PowerFlowSolution, PowerFlowError> {
+    PowerFlowSolver::new(params.clone()).solve(net, trains, warm_start)
+}

@@ -1,0 +1,725 @@
+//! Tests of the power-flow solver against closed forms (domain.md section 3) and
+//! hand-derived operating points, plus property tests on random meshed networks.
+
+use super::*;
+use proptest::prelude::*;
+
+const E: f64 = 1650.0;
+const RS: f64 = 0.03;
+/// Loop resistance per km: contact 0.030 + rail 0.010 ohm/km.
+const R_KM: f64 = 0.04;
+const R_CONTACT_KM: f64 = 0.03;
+const R_RAIL_KM: f64 = 0.01;
+const L_KM: f64 = 4.0;
+
+fn diode() -> SubstationKind {
+    SubstationKind::Diode {
+        no_load_v: E,
+        internal_resistance_ohm: RS,
+    }
+}
+
+fn reversible(pmax: f64) -> SubstationKind {
+    SubstationKind::Reversible {
+        no_load_v: E,
+        internal_resistance_ohm: RS,
+        inversion_threshold_v: 1700.0,
+        max_inversion_power_w: pmax,
+        inversion_efficiency: 0.95,
+    }
+}
+
+fn params(kind: LinearSolverKind) -> SolverParameters {
+    SolverParameters {
+        linear_solver: kind,
+        ..Default::default()
+    }
+}
+
+const BOTH: [LinearSolverKind; 2] = [LinearSolverKind::Dense, LinearSolverKind::Sparse];
+
+/// Single track from substation A (0 km) to B (`L_KM`), trains at positions `xs` (km,
+/// strictly inside, increasing). Loop resistance only: node 0 is the return
+/// (reference), 1 = A busbar, 2.. = trains, last = B busbar. Returns the network and
+/// the trains' positive nodes.
+fn line(kind: SubstationKind, xs: &[f64]) -> (Network, Vec<usize>) {
+    let n = xs.len() + 3;
+    let mut net = Network::new(n, 0);
+    let mut prev = (1usize, 0.0f64);
+    let mut nodes = Vec::new();
+    for (k, &x) in xs.iter().enumerate() {
+        let node = 2 + k;
+        net.add_branch(prev.0, node, R_KM * (x - prev.1));
+        nodes.push(node);
+        prev = (node, x);
+    }
+    net.add_branch(prev.0, n - 1, R_KM * (L_KM - prev.1));
+    net.add_substation("A", 1, 0, kind.clone());
+    net.add_substation("B", n - 1, 0, kind);
+    (net, nodes)
+}
+
+/// Same single train geometry with explicit contact line and rail: node 0 = rail at A
+/// (reference), 1 = A busbar, 2 = contact at the train, 3 = B busbar, 4 = rail at the
+/// train, 5 = rail at B. Returns the network and the train's (pos, neg) nodes.
+fn line_with_rail(x: f64) -> (Network, (usize, usize)) {
+    let mut net = Network::new(6, 0);
+    net.add_branch(1, 2, R_CONTACT_KM * x);
+    net.add_branch(2, 3, R_CONTACT_KM * (L_KM - x));
+    net.add_branch(0, 4, R_RAIL_KM * x);
+    net.add_branch(4, 5, R_RAIL_KM * (L_KM - x));
+    net.add_substation("A", 1, 0, diode());
+    net.add_substation("B", 3, 5, diode());
+    (net, (2, 4))
+}
+
+fn train(pos: usize, neg: usize, p: f64, limits: TrainElectricalLimits) -> TrainInjection {
+    TrainInjection {
+        pos_node: pos,
+        neg_node: neg,
+        requested_power_w: p,
+        limits,
+    }
+}
+
+fn nominal() -> TrainElectricalLimits {
+    TrainElectricalLimits::for_nominal(1500.0)
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300)
+}
+
+/// Independent checks on any accepted solution: KCL at every node recomputed from the
+/// reported voltages and device currents (below 1e-6 A), the power balance (1e-6
+/// relative), and the reported per-device bookkeeping.
+fn check_solution(
+    net: &Network,
+    trains: &[TrainInjection],
+    sol: &PowerFlowSolution,
+    p: &SolverParameters,
+) {
+    let v = &sol.node_voltages_v;
+    assert_eq!(v.len(), net.node_count);
+    assert_eq!(v[net.reference_node], 0.0);
+    let mut f = vec![0.0; net.node_count];
+    for (i, &vi) in v.iter().enumerate() {
+        if i != net.reference_node {
+            f[i] += p.leakage_conductance_s * vi;
+            f[net.reference_node] -= p.leakage_conductance_s * vi;
+        }
+    }
+    for b in &net.branches {
+        let c = (v[b.from] - v[b.to]) / b.resistance_ohm;
+        f[b.from] += c;
+        f[b.to] -= c;
+    }
+    for (s, r) in net.substations.iter().zip(&sol.substations) {
+        assert!(rel(r.voltage_v, v[s.pos_node] - v[s.neg_node]) < 1e-12 || r.voltage_v == 0.0);
+        f[s.pos_node] -= r.current_a;
+        f[s.neg_node] += r.current_a;
+        // Characteristic, checked from the numbers (not the code's piece selection).
+        let (e, rs) = (s.kind.no_load_v(), s.kind.internal_resistance_ohm());
+        if r.current_a > 1e-9 {
+            assert!(
+                (e - r.voltage_v - r.current_a * rs).abs() < 1e-6,
+                "rectifier law"
+            );
+        } else if let SubstationKind::Diode { .. } = s.kind {
+            assert!(
+                r.current_a.abs() < 1e-9 && r.voltage_v >= e - 1e-6,
+                "diode blocked law"
+            );
+        }
+    }
+    for (t, r) in trains.iter().zip(&sol.trains) {
+        f[t.pos_node] += r.current_a;
+        f[t.neg_node] -= r.current_a;
+        assert!(
+            (r.delivered_power_w - r.voltage_v * r.current_a).abs()
+                <= 1e-9 * (1.0 + r.delivered_power_w.abs())
+        );
+        assert!(r.curtailed_power_w >= 0.0 && r.unserved_power_w >= 0.0);
+        if t.requested_power_w > 0.0 {
+            // Requested = delivered + unserved.
+            assert!(
+                (r.delivered_power_w + r.unserved_power_w - t.requested_power_w).abs()
+                    < 1e-6 * t.requested_power_w.max(1.0)
+            );
+            assert!(r.current_a <= t.limits.max_traction_current_a * (1.0 + 1e-12));
+            if r.voltage_v <= t.limits.traction_zero_v {
+                assert_eq!(r.current_a, 0.0, "cut-off below traction_zero_v");
+            }
+        } else if t.requested_power_w < 0.0 {
+            // Requested regen = fed in + burned.
+            assert!(
+                (-r.delivered_power_w + r.curtailed_power_w + t.requested_power_w).abs()
+                    < 1e-6 * (-t.requested_power_w)
+            );
+            if r.voltage_v >= t.limits.regen_curtail_end_v {
+                assert_eq!(r.current_a, 0.0);
+            }
+        }
+    }
+    let max_f = f.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    assert!(max_f < 1e-6, "KCL residual {max_f} A");
+    assert!(sol.max_kcl_residual_a < 1e-6);
+    assert!(sol.balance.relative_error < 1e-6, "{:?}", sol.balance);
+    // The balance restated from the totals.
+    let supply = sol.rectifier_source_power_w + sol.regen_delivered_w;
+    let demand = sol.traction_consumed_w
+        + sol.conductor_loss_w
+        + sol.substation_internal_loss_w
+        + sol.inversion_loss_w
+        + sol.returned_power_w
+        + sol.leakage_loss_w;
+    let gross = supply.max(demand) + sol.curtailed_power_w;
+    assert!(
+        (supply - demand).abs() < 1e-6 * gross.max(1.0),
+        "balance {supply} vs {demand}"
+    );
+}
+
+/// One train at x between two equal substations (domain.md section 3):
+/// R1 = 0.03 + 0.04*1.5 = 0.09, R2 = 0.03 + 0.04*2.5 = 0.13, Rth = 0.0117/0.22 =
+/// 0.0531818 ohm; P = 3 MW: V = (1650 + sqrt(1650^2 - 4*0.0531818*3e6))/2 =
+/// (1650 + 1443.717)/2 = 1546.86 V; I1 = (1650 - V)/R1 = 1146.0 A, I2 = 793.4 A,
+/// sum = P/V = 1939.4 A.
+#[test]
+fn single_train_matches_closed_form() {
+    let x = 1.5;
+    let p = 3e6;
+    let (r1, r2) = (RS + R_KM * x, RS + R_KM * (L_KM - x));
+    let rth = r1 * r2 / (r1 + r2);
+    let v = (E + (E * E - 4.0 * rth * p).sqrt()) / 2.0;
+    assert!((v - 1546.86).abs() < 0.01, "hand value {v}");
+    for kind in BOTH {
+        let pr = params(kind);
+        // Loop-resistance model.
+        let (net, nodes) = line(diode(), &[x]);
+        let trains = [train(nodes[0], 0, p, nominal())];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert!(rel(sol.trains[0].voltage_v, v) < 1e-6);
+        assert!(rel(sol.substations[0].current_a, (E - v) / r1) < 1e-6);
+        assert!(rel(sol.substations[1].current_a, (E - v) / r2) < 1e-6);
+        assert!(rel(sol.trains[0].delivered_power_w, p) < 1e-9);
+        assert_eq!(sol.trains[0].state, TrainState::Motoring);
+        assert_eq!(sol.substations[0].state, SubstationState::Conducting);
+        assert!(!sol.voltage_collapse && sol.served_fraction == 1.0);
+        assert_eq!(sol.linear_solver, kind);
+        // Conductor loss = I1^2 r x + I2^2 r (L - x); internal = (I1^2 + I2^2) Rs.
+        let (i1, i2) = ((E - v) / r1, (E - v) / r2);
+        assert!(
+            rel(
+                sol.conductor_loss_w,
+                i1 * i1 * R_KM * x + i2 * i2 * R_KM * (L_KM - x)
+            ) < 1e-6
+        );
+        assert!(rel(sol.substation_internal_loss_w, (i1 * i1 + i2 * i2) * RS) < 1e-6);
+
+        // Explicit rail with its own nodes: the same loop, so the same answer.
+        let (net2, (pos, neg)) = line_with_rail(x);
+        let trains2 = [train(pos, neg, p, nominal())];
+        let sol2 = solve(&net2, &trains2, &pr, None).unwrap();
+        check_solution(&net2, &trains2, &sol2, &pr);
+        assert!(rel(sol2.trains[0].voltage_v, v) < 1e-6);
+        assert!(rel(sol2.substations[1].current_a, (E - v) / r2) < 1e-6);
+
+        // Warm start from the solution converges at once to the same point.
+        let mut solver = PowerFlowSolver::new(pr.clone());
+        let sol3 = solver
+            .solve(&net, &trains, Some(&sol.node_voltages_v))
+            .unwrap();
+        assert!(sol3.iterations <= 2, "{}", sol3.iterations);
+        assert!(rel(sol3.trains[0].voltage_v, v) < 1e-9);
+    }
+}
+
+/// Collapse threshold P = E^2 / (4 Rth) = 2722500 / 0.2127273 = 12.798 MW for a pure
+/// constant-power train. 0.99 Pc solves at V = (E + E sqrt(0.01)) / 2 = 0.55 E =
+/// 907.5 V; 1.01 Pc has no solution: the largest feasible fraction is 1/1.01 = 0.990099.
+#[test]
+fn collapse_threshold_detected() {
+    let x = 1.5;
+    let (r1, r2) = (RS + R_KM * x, RS + R_KM * (L_KM - x));
+    let rth = r1 * r2 / (r1 + r2);
+    let pc = E * E / (4.0 * rth);
+    assert!((pc - 12.798e6).abs() < 1e3);
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = line(diode(), &[x]);
+        let cp = TrainElectricalLimits::constant_power();
+
+        let below = [train(nodes[0], 0, 0.99 * pc, cp)];
+        let sol = solve(&net, &below, &pr, None).unwrap();
+        check_solution(&net, &below, &sol, &pr);
+        assert!(!sol.voltage_collapse);
+        let v = (E + (E * E - 4.0 * rth * 0.99 * pc).sqrt()) / 2.0;
+        assert!((v - 907.5).abs() < 1e-6);
+        assert!(rel(sol.trains[0].voltage_v, v) < 1e-6);
+        assert!(sol.unserved_power_w < 1e-6);
+
+        let above = [train(nodes[0], 0, 1.01 * pc, cp)];
+        let sol = solve(&net, &above, &pr, None).unwrap();
+        check_solution(&net, &above, &sol, &pr);
+        assert!(sol.voltage_collapse);
+        let f = sol.served_fraction;
+        assert!(f > 0.97 && f <= 1.0 / 1.01, "served fraction {f}");
+        // The train takes exactly f * P at the high-voltage root of that load.
+        let pf = f * 1.01 * pc;
+        assert!(rel(sol.trains[0].delivered_power_w, pf) < 1e-9);
+        assert!(rel(sol.unserved_power_w, 1.01 * pc - pf) < 1e-6);
+        let vf = (E + (E * E - 4.0 * rth * pf).sqrt()) / 2.0;
+        assert!(rel(sol.trains[0].voltage_v, vf) < 1e-6);
+    }
+}
+
+/// Traction current limit: 4 MW limited to 2000 A. The network is E behind Rth, so
+/// u = 1650 - 0.0531818 * 2000 = 1543.64 V (P/u = 2591 A > 2000 A: limited),
+/// delivered = 3.0873 MW, unserved = 0.9127 MW.
+#[test]
+fn current_limit() {
+    let x = 1.5;
+    let (r1, r2) = (RS + R_KM * x, RS + R_KM * (L_KM - x));
+    let rth = r1 * r2 / (r1 + r2);
+    let (net, nodes) = line(diode(), &[x]);
+    let trains = [train(
+        nodes[0],
+        0,
+        4e6,
+        nominal().with_max_traction_current_a(2000.0),
+    )];
+    let pr = SolverParameters::default();
+    let sol = solve(&net, &trains, &pr, None).unwrap();
+    check_solution(&net, &trains, &sol, &pr);
+    let u = E - rth * 2000.0;
+    assert!((u - 1543.64).abs() < 0.01);
+    assert_eq!(sol.trains[0].state, TrainState::CurrentLimited);
+    assert!(rel(sol.trains[0].voltage_v, u) < 1e-6);
+    assert!(rel(sol.trains[0].unserved_power_w, 4e6 - 2000.0 * u) < 1e-6);
+}
+
+/// Undervoltage derating (EN 50163 Umin1 = 1000 V, full at 1250 V): 20 MW > Pc, so the
+/// train settles in the derating band: I = k (1 - 1000/u), k = 20e6 / 250 = 80000, and
+/// u = E - Rth I gives u^2 + (Rth k - E) u - Rth k 1000 = 0, i.e.
+/// u^2 + 2604.5 u - 4.2545e6 = 0, u = 1137.1 V.
+#[test]
+fn undervoltage_derating() {
+    let x = 1.5;
+    let (r1, r2) = (RS + R_KM * x, RS + R_KM * (L_KM - x));
+    let rth = r1 * r2 / (r1 + r2);
+    let k = 20e6 / 250.0;
+    let b = rth * k - E;
+    let u = (-b + (b * b + 4.0 * rth * k * 1000.0).sqrt()) / 2.0;
+    assert!((u - 1137.1).abs() < 0.1, "{u}");
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = line(diode(), &[x]);
+        let trains = [train(nodes[0], 0, 20e6, nominal())];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert!(!sol.voltage_collapse);
+        assert_eq!(sol.trains[0].state, TrainState::Derated);
+        assert!(rel(sol.trains[0].voltage_v, u) < 1e-6);
+        let delivered = u * k * (1.0 - 1000.0 / u);
+        assert!(rel(sol.trains[0].unserved_power_w, 20e6 - delivered) < 1e-6);
+    }
+}
+
+/// Motoring 3 MW at 1.0 km and regenerating 1 MW at 1.5 km, diode substations: the
+/// regenerated power all goes to the motoring train (nothing curtailed), and the
+/// substations supply only the rest: 3 - 1 MW plus losses.
+#[test]
+fn regen_feeds_motoring_train_first() {
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = line(diode(), &[1.0, 1.5]);
+        let trains = [
+            train(nodes[0], 0, 3e6, nominal()),
+            train(nodes[1], 0, -1e6, nominal()),
+        ];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert_eq!(sol.trains[1].state, TrainState::Regenerating);
+        assert_eq!(sol.curtailed_power_w, 0.0);
+        assert!(rel(sol.regen_delivered_w, 1e6) < 1e-9);
+        let losses = sol.conductor_loss_w + sol.substation_internal_loss_w;
+        assert!(rel(sol.rectifier_source_power_w, 2e6 + losses) < 1e-6);
+        assert!(losses < 0.1e6);
+    }
+}
+
+/// Regenerating 2 MW at 1.5 km, motoring 0.5 MW at 2.0 km, diode substations. Both
+/// substations block; the only path is 0.5 km of loop, R = 0.02 ohm, and the regen
+/// train curtails. With motoring voltage ua, I = 0.5e6 / ua, ub = ua + I R and the
+/// curtailment law Pr (1950 - ub) / 150 = ub I; solved here by bisection on ua
+/// (ua = 1892 V approximately), burned power = 2 MW - 0.5 MW - I^2 R.
+#[test]
+fn diode_substations_block_and_regen_is_burned() {
+    let (pr_w, pm_w, r) = (2e6, 0.5e6, R_KM * 0.5);
+    let h = |ua: f64| {
+        let i = pm_w / ua;
+        let ub = ua + i * r;
+        (pr_w * (1950.0 - ub) / 150.0 - ub * i, i, ub)
+    };
+    let (mut lo, mut hi) = (1700.0, 1950.0);
+    assert!(h(lo).0 > 0.0 && h(hi).0 < 0.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if h(mid).0 > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let (_, i, ub) = h(lo);
+    let ua = lo;
+    assert!(ua > E, "substations must block");
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = line(diode(), &[1.5, 2.0]);
+        let trains = [
+            train(nodes[0], 0, -pr_w, nominal()),
+            train(nodes[1], 0, pm_w, nominal()),
+        ];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert!(
+            sol.substations
+                .iter()
+                .all(|s| s.state == SubstationState::Blocked)
+        );
+        assert_eq!(sol.trains[0].state, TrainState::Curtailed);
+        assert!(rel(sol.trains[1].voltage_v, ua) < 1e-6);
+        assert!(rel(sol.trains[0].voltage_v, ub) < 1e-6);
+        assert!(rel(sol.curtailed_power_w, pr_w - pm_w - i * i * r) < 1e-5);
+        assert_eq!(sol.returned_power_w, 0.0);
+    }
+}
+
+/// The same 2 MW regenerating train alone at the midpoint of two reversible
+/// substations (threshold 1700 V, efficiency 0.95, no binding limit). By symmetry the
+/// train sees 1700 V behind R = (Rs + r L/2)/2 = (0.03 + 0.08)/2 = 0.055 ohm:
+/// R I^2 + 1700 I - 2e6 = 0, I = 1134.8 A, u = 1700 + 0.055 I = 1762.4 V (< 1800 V:
+/// no curtailment); each substation takes I/2, returned AC = 0.95 * 1700 * I.
+#[test]
+fn reversible_substations_return_regen() {
+    let r = (RS + R_KM * L_KM / 2.0) / 2.0;
+    let i = (-1700.0 + (1700.0f64.powi(2) + 4.0 * r * 2e6).sqrt()) / (2.0 * r);
+    let u = 1700.0 + r * i;
+    assert!(
+        (i - 1134.8).abs() < 0.1 && (u - 1762.4).abs() < 0.1,
+        "{i} {u}"
+    );
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = line(reversible(5e6), &[2.0]);
+        let trains = [train(nodes[0], 0, -2e6, nominal())];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert_eq!(sol.trains[0].state, TrainState::Regenerating);
+        assert!(rel(sol.trains[0].voltage_v, u) < 1e-6);
+        for s in &sol.substations {
+            assert_eq!(s.state, SubstationState::Inverting);
+            assert!(rel(-s.current_a, i / 2.0) < 1e-6);
+        }
+        assert_eq!(sol.curtailed_power_w, 0.0);
+        assert!(rel(sol.returned_power_w, 0.95 * 1700.0 * i) < 1e-6);
+        assert!(rel(sol.inversion_loss_w, 0.05 * 1700.0 * i) < 1e-6);
+
+        // With a motoring train nearby (the blocked-diode case above) nothing is burned:
+        // the surplus goes back to the supply.
+        let (net, nodes) = line(reversible(5e6), &[1.5, 2.0]);
+        let trains = [
+            train(nodes[0], 0, -2e6, nominal()),
+            train(nodes[1], 0, 0.5e6, nominal()),
+        ];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert_eq!(sol.curtailed_power_w, 0.0);
+        assert!(sol.returned_power_w > 1.2e6);
+        assert!(
+            sol.substations
+                .iter()
+                .all(|s| s.state == SubstationState::Inverting)
+        );
+    }
+}
+
+/// Inverter power limit 0.3 MW each: both substations return exactly 0.3 MW (AtLimit)
+/// and the train burns the rest: 2 MW = fed (2 * 0.3/0.95 MW + Rs and line losses) +
+/// curtailed.
+#[test]
+fn inverter_power_limit_curtails_the_rest() {
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = line(reversible(0.3e6), &[2.0]);
+        let trains = [train(nodes[0], 0, -2e6, nominal())];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        for s in &sol.substations {
+            assert_eq!(s.state, SubstationState::AtLimit);
+            assert!(rel(s.returned_power_w, 0.3e6) < 1e-9);
+        }
+        assert_eq!(sol.trains[0].state, TrainState::Curtailed);
+        let fed = 2.0 * 0.3e6 / 0.95 + sol.substation_internal_loss_w + sol.conductor_loss_w;
+        assert!(rel(sol.curtailed_power_w, 2e6 - fed) < 1e-6);
+    }
+}
+
+/// Only regenerating trains and diode substations: the positive network floats (held
+/// only by the leakage conductance), the trains curtail to nearly zero and report the
+/// power as burned. Without any substation at all the same holds.
+#[test]
+fn floating_network_stays_regular() {
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = line(diode(), &[1.0, 3.0]);
+        let trains = [
+            train(nodes[0], 0, -1.5e6, nominal()),
+            train(nodes[1], 0, -2e6, nominal()),
+        ];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert!(
+            sol.substations
+                .iter()
+                .all(|s| s.state == SubstationState::Blocked)
+        );
+        // Fed-in power only covers the leakage (5 nodes * 1e-8 S * 1950^2 V^2 = 0.19 W).
+        assert!(sol.regen_delivered_w < 1.0, "{}", sol.regen_delivered_w);
+        assert!((sol.curtailed_power_w - 3.5e6).abs() < 1.0);
+        for t in &sol.trains {
+            assert!(
+                t.voltage_v > 1949.0 && t.voltage_v <= 1950.0,
+                "{}",
+                t.voltage_v
+            );
+        }
+
+        let mut net = Network::new(3, 0);
+        net.add_branch(1, 2, 0.05);
+        let trains = [train(1, 0, -1e6, nominal()), train(2, 0, 0.2e6, nominal())];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        // The regen train feeds the motoring one; the rest is burned.
+        assert_eq!(sol.trains[1].state, TrainState::Motoring);
+        assert!(
+            rel(
+                sol.curtailed_power_w,
+                0.8e6 - sol.conductor_loss_w - sol.leakage_loss_w
+            ) < 1e-6
+        );
+    }
+}
+
+#[test]
+fn input_errors() {
+    let (net, _) = line(diode(), &[1.0]);
+    let bad = [train(9, 0, 1e6, nominal())];
+    assert!(matches!(
+        solve(&net, &bad, &SolverParameters::default(), None),
+        Err(PowerFlowError::BadNodeIndex { node: 9, .. })
+    ));
+    let ok = [train(2, 0, 1e6, nominal())];
+    assert!(matches!(
+        solve(&net, &ok, &SolverParameters::default(), Some(&[0.0; 2])),
+        Err(PowerFlowError::WarmStartLength {
+            expected: 4,
+            got: 2
+        })
+    ));
+    let mut net2 = net.clone();
+    net2.branches[0].resistance_ohm = 0.0;
+    assert!(matches!(
+        solve(&net2, &ok, &SolverParameters::default(), None),
+        Err(PowerFlowError::InvalidParameter { .. })
+    ));
+}
+
+/// Tiny deterministic generator for the property tests (xorshift64*).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.unit()
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+}
+
+/// Random meshed network: node 0 = reference, rail nodes 1..=nr (a tree to the
+/// reference), positive nodes above (a tree plus extra mesh branches), 1-3 substations
+/// (diode or reversible), 0-7 trains between -3 and +4 MW.
+fn random_case(seed: u64) -> (Network, Vec<TrainInjection>) {
+    random_case_with(seed, 8, 1.0, 0.0)
+}
+
+/// `max_trains` trains, powers scaled by `load`, a fraction `cp` of the motoring
+/// trains pure constant-power (no derating, so collapse is possible).
+fn random_case_with(
+    seed: u64,
+    max_trains: usize,
+    load: f64,
+    cp: f64,
+) -> (Network, Vec<TrainInjection>) {
+    let mut g = Rng(seed | 1);
+    let nr = 1 + g.below(4);
+    let np = 2 + g.below(14);
+    let mut net = Network::new(1 + nr + np, 0);
+    for k in 1..=nr {
+        let to = g.below(k);
+        net.add_branch(k, to, g.range(0.001, 0.05));
+    }
+    let p0 = 1 + nr;
+    for k in 1..np {
+        let to = p0 + g.below(k);
+        net.add_branch(p0 + k, to, g.range(0.005, 0.2));
+    }
+    for _ in 0..g.below(np / 2 + 1) {
+        let (a, b) = (p0 + g.below(np), p0 + g.below(np));
+        if a != b {
+            net.add_branch(a, b, g.range(0.005, 0.2));
+        }
+    }
+    let rail = |g: &mut Rng| g.below(nr + 1);
+    for s in 0..1 + g.below(3) {
+        let e = g.range(1600.0, 1700.0);
+        let rs = g.range(0.01, 0.05);
+        let kind = if g.unit() < 0.5 {
+            SubstationKind::Diode {
+                no_load_v: e,
+                internal_resistance_ohm: rs,
+            }
+        } else {
+            SubstationKind::Reversible {
+                no_load_v: e,
+                internal_resistance_ohm: rs,
+                inversion_threshold_v: e + g.range(0.0, 100.0),
+                max_inversion_power_w: g.range(0.5e6, 5e6),
+                inversion_efficiency: g.range(0.85, 0.98),
+            }
+        };
+        let pos = p0 + g.below(np);
+        let neg = rail(&mut g);
+        net.add_substation(format!("S{s}"), pos, neg, kind);
+    }
+    let mut trains = Vec::new();
+    for _ in 0..g.below(max_trains) {
+        let mut limits = nominal();
+        if g.unit() < 0.3 {
+            limits = limits.with_max_traction_current_a(g.range(2000.0, 4000.0));
+        }
+        let p = if g.unit() < 0.1 {
+            0.0
+        } else {
+            load * g.range(-3e6, 4e6)
+        };
+        if p > 0.0 && g.unit() < cp {
+            limits.traction_full_v = 0.0;
+            limits.traction_zero_v = 0.0;
+        }
+        trains.push(train(p0 + g.below(np), rail(&mut g), p, limits));
+    }
+    (net, trains)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Every accepted solution satisfies KCL (< 1e-6 A at every node) and the power
+    /// balance, and the sparse path agrees with the dense reference.
+    #[test]
+    fn random_networks_kcl_and_sparse_matches_dense(seed in any::<u64>()) {
+        let (net, trains) = random_case(seed);
+        let pd = params(LinearSolverKind::Dense);
+        let ps = params(LinearSolverKind::Sparse);
+        let sd = solve(&net, &trains, &pd, None).unwrap();
+        let ss = solve(&net, &trains, &ps, None).unwrap();
+        check_solution(&net, &trains, &sd, &pd);
+        check_solution(&net, &trains, &ss, &ps);
+        prop_assert_eq!(sd.voltage_collapse, ss.voltage_collapse);
+        if !sd.voltage_collapse {
+            for (a, b) in sd.node_voltages_v.iter().zip(&ss.node_voltages_v) {
+                prop_assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{} vs {}", a, b);
+            }
+        }
+        // A warm start from the solution is accepted at once, at the same point.
+        let sw = PowerFlowSolver::new(ps.clone()).solve(&net, &trains, Some(&ss.node_voltages_v)).unwrap();
+        prop_assert!(sw.iterations <= 3);
+        for (a, b) in sw.node_voltages_v.iter().zip(&ss.node_voltages_v) {
+            prop_assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "warm {} vs {} ({:?} {:?})", a, b, sw.voltage_collapse, ss.voltage_collapse);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// Heavy load (up to 20 trains at 1.5 times the power, a third of them pure
+    /// constant-power): every case gives an accepted solution (possibly a collapse with
+    /// a served fraction) that satisfies KCL and the balance on both linear paths.
+    #[test]
+    fn heavy_random_networks_always_answer(seed in any::<u64>()) {
+        let (net, trains) = random_case_with(seed, 20, 1.5, 0.33);
+        let pd = params(LinearSolverKind::Dense);
+        let ps = params(LinearSolverKind::Sparse);
+        let sd = solve(&net, &trains, &pd, None).unwrap();
+        let ss = solve(&net, &trains, &ps, None).unwrap();
+        check_solution(&net, &trains, &sd, &pd);
+        check_solution(&net, &trains, &ss, &ps);
+        prop_assert!((sd.served_fraction - ss.served_fraction).abs() <= 1e-3);
+        if sd.voltage_collapse {
+            prop_assert!(sd.served_fraction < 1.0 && sd.unserved_power_w > 0.0);
+        }
+    }
+}
+
+/// One solver reused over a sequence of steps (cached sparse symbolic factorisation,
+/// warm starts, and a topology change in between) gives the same answers as fresh
+/// dense solves.
+#[test]
+fn reused_solver_matches_fresh_dense_solves() {
+    let mut solver = PowerFlowSolver::new(params(LinearSolverKind::Sparse));
+    let pd = params(LinearSolverKind::Dense);
+    let mut warm: Option<Vec<f64>> = None;
+    for step in 0..12 {
+        // Topology alternates every 4 steps: 2 trains, then 3 trains.
+        let xs: &[f64] = if (step / 4) % 2 == 0 {
+            &[1.0, 2.5]
+        } else {
+            &[0.5, 2.0, 3.5]
+        };
+        let (net, nodes) = line(reversible(2e6), xs);
+        let trains: Vec<_> = nodes
+            .iter()
+            .enumerate()
+            .map(|(k, &n)| {
+                let p = 3e6 * ((step as f64) * 0.7 + k as f64).sin();
+                train(n, 0, p, nominal())
+            })
+            .collect();
+        let w = warm.as_deref().filter(|w| w.len() == net.node_count);
+        let s = solver.solve(&net, &trains, w).unwrap();
+        let d = solve(&net, &trains, &pd, None).unwrap();
+        check_solution(&net, &trains, &s, solver.params());
+        for (a, b) in s.node_voltages_v.iter().zip(&d.node_voltages_v) {
+            assert!(
+                (a - b).abs() <= 1e-6 * a.abs().max(1.0),
+                "step {step}: {a} vs {b}"
+            );
+        }
+        warm = Some(s.node_voltages_v.clone());
+    }
+}
