@@ -13,3 +13,4 @@ pub mod model;
 pub mod powerflow;
 pub mod report;
 pub mod study;
+pub mod traffic;

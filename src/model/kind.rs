@@ -1,7 +1,7 @@
 //! The kinds of input file, how to recognise them, check them and describe them as JSON
 //! Schema.
 
-use super::{RollingStock, TrackProfile};
+use super::{Network, RollingStock, Study, Timetable, TrackProfile};
 use crate::input::{InputError, load_file};
 use std::path::Path;
 
@@ -10,16 +10,28 @@ use std::path::Path;
 pub enum InputKind {
     RollingStock,
     Track,
+    Network,
+    Timetable,
+    Study,
 }
 
 impl InputKind {
-    pub const ALL: [InputKind; 2] = [InputKind::RollingStock, InputKind::Track];
+    pub const ALL: [InputKind; 5] = [
+        InputKind::RollingStock,
+        InputKind::Track,
+        InputKind::Network,
+        InputKind::Timetable,
+        InputKind::Study,
+    ];
 
     /// The name used in schema file names (`<name>.schema.json`).
     pub fn name(self) -> &'static str {
         match self {
             InputKind::RollingStock => "rolling_stock",
             InputKind::Track => "track",
+            InputKind::Network => "network",
+            InputKind::Timetable => "timetable",
+            InputKind::Study => "study",
         }
     }
 
@@ -28,6 +40,9 @@ impl InputKind {
         let schema = match self {
             InputKind::RollingStock => schemars::schema_for!(RollingStock),
             InputKind::Track => schemars::schema_for!(TrackProfile),
+            InputKind::Network => schemars::schema_for!(Network),
+            InputKind::Timetable => schemars::schema_for!(Timetable),
+            InputKind::Study => schemars::schema_for!(Study),
         };
         let mut text = serde_json::to_string_pretty(&schema).expect("schemas serialize");
         text.push('\n');
@@ -50,6 +65,12 @@ impl InputKind {
         }
         if object.contains_key("cars") {
             Some(InputKind::RollingStock)
+        } else if object.contains_key("tracks") {
+            Some(InputKind::Network)
+        } else if object.contains_key("patterns") {
+            Some(InputKind::Timetable)
+        } else if object.contains_key("timetable") {
+            Some(InputKind::Study)
         } else if object.contains_key("end_m") {
             Some(InputKind::Track)
         } else {
@@ -62,6 +83,10 @@ impl InputKind {
         match self {
             InputKind::RollingStock => load_file::<RollingStock>(path).map(drop),
             InputKind::Track => load_file::<TrackProfile>(path).map(drop),
+            InputKind::Network => load_file::<Network>(path).map(drop),
+            InputKind::Timetable => load_file::<Timetable>(path).map(drop),
+            // A study is checked with the files it names, against each other.
+            InputKind::Study => crate::traffic::graph::LoadedStudy::load(path).map(drop),
         }
     }
 }
