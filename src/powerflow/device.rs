@@ -6,7 +6,7 @@
 //! characteristic is continuous in `u`, so the KCL residual is continuous; only its
 //! derivative jumps at the kinks.
 
-use super::network::{SubstationKind, TrainElectricalLimits};
+use super::network::{Converter, SubstationKind, TrainElectricalLimits};
 
 /// Smooth piece of a characteristic that is active at a given voltage.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,6 +23,10 @@ pub(crate) enum Piece {
     RgFull,
     RgCurtailed,
     RgZero,
+    CvFeed,
+    CvFeedLimit,
+    CvReturn,
+    CvReturnLimit,
 }
 
 /// Current, slope and piece at one voltage.
@@ -34,7 +38,8 @@ pub(crate) struct Point {
 }
 
 /// Substation model (domain.md section 3). A diode is a reversible substation with an
-/// infinite inversion threshold.
+/// infinite inversion threshold; a bidirectional source one with the threshold at E,
+/// no power limit and efficiency 1.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct SubModel {
     pub e: f64,
@@ -59,6 +64,17 @@ impl SubModel {
                 e: no_load_v,
                 rs: internal_resistance_ohm,
                 uth: f64::INFINITY,
+                pdc_max: f64::INFINITY,
+                eta: 1.0,
+                u_limit: f64::INFINITY,
+            },
+            SubstationKind::Bidirectional {
+                no_load_v,
+                internal_resistance_ohm,
+            } => Self {
+                e: no_load_v,
+                rs: internal_resistance_ohm,
+                uth: no_load_v,
                 pdc_max: f64::INFINITY,
                 eta: 1.0,
                 u_limit: f64::INFINITY,
@@ -126,6 +142,100 @@ impl SubModel {
     pub fn limit_entry_cap(&self, u: f64, du: f64, alpha: f64, tol_v: f64) -> f64 {
         const LAND: f64 = 1.0 - 1e-4;
         let ul = self.u_limit;
+        if ul.is_finite() && du > 0.0 && u < ul - tol_v && u + alpha * du > ul {
+            return LAND * (ul - u) / du;
+        }
+        alpha
+    }
+}
+
+/// DC/DC converter model (see [`Converter`]). The output characteristic is the
+/// current leaving the output positive node into the converter, `i = -I_out`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ConvModel {
+    pub vs: f64,
+    pub rd: f64,
+    pub pmax: f64,
+    pub eta: f64,
+    /// Output voltage where feeding reaches the limit: upper root of
+    /// u (V_set - u) / R_d = P_max, u = (V_set + sqrt(V_set^2 - 4 R_d P_max)) / 2
+    /// (minus infinity without a limit).
+    pub u_lo: f64,
+    /// Output voltage where returning reaches the limit: root of
+    /// u (u - V_set) / R_d = P_max, u = (V_set + sqrt(V_set^2 + 4 R_d P_max)) / 2.
+    pub u_hi: f64,
+}
+
+impl ConvModel {
+    pub fn new(c: &Converter) -> Self {
+        let (vs, rd, pmax) = (c.set_point_v, c.droop_ohm, c.max_power_w);
+        let (u_lo, u_hi) = if pmax.is_finite() {
+            (
+                0.5 * (vs + (vs * vs - 4.0 * rd * pmax).max(0.0).sqrt()),
+                0.5 * (vs + (vs * vs + 4.0 * rd * pmax).sqrt()),
+            )
+        } else {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        };
+        Self {
+            vs,
+            rd,
+            pmax,
+            eta: c.efficiency,
+            u_lo,
+            u_hi,
+        }
+    }
+
+    /// Output side at voltage `u`; `None` on a constant-power piece at `u <= u_min`.
+    pub fn eval(&self, u: f64, u_min: f64) -> Option<Point> {
+        let piece = if u < self.u_lo {
+            Piece::CvFeedLimit
+        } else if u <= self.vs {
+            Piece::CvFeed
+        } else if u <= self.u_hi {
+            Piece::CvReturn
+        } else {
+            Piece::CvReturnLimit
+        };
+        if matches!(piece, Piece::CvFeedLimit | Piece::CvReturnLimit) && u <= u_min {
+            return None;
+        }
+        let (i, g) = self.piece_eval(piece, u);
+        Some(Point { i, g, piece })
+    }
+
+    /// Output current (into the converter) and slope of one piece's formula at `u`.
+    pub fn piece_eval(&self, piece: Piece, u: f64) -> (f64, f64) {
+        match piece {
+            // Droop line: u = V_set - R_d I_out, i = -I_out = (u - V_set) / R_d.
+            Piece::CvFeed | Piece::CvReturn => ((u - self.vs) / self.rd, 1.0 / self.rd),
+            // Constant-power source: I_out = P_max / u.
+            Piece::CvFeedLimit => (-self.pmax / u, self.pmax / (u * u)),
+            // Constant-power sink: I_out = -P_max / u.
+            Piece::CvReturnLimit => (self.pmax / u, -self.pmax / (u * u)),
+            _ => (0.0, 0.0),
+        }
+    }
+
+    /// Power drawn from the MVDC side and its derivative in the output voltage, for
+    /// output piece `piece` at `u`: P_in = P_out / eta while feeding, P_out * eta while
+    /// returning (P_out = -u i < 0), so dP_in/du = k dP_out/du, dP_out/du = -(i + u g).
+    pub fn input_power(&self, piece: Piece, u: f64) -> (f64, f64) {
+        let (i, g) = self.piece_eval(piece, u);
+        let k = match piece {
+            Piece::CvFeed | Piece::CvFeedLimit => 1.0 / self.eta,
+            _ => self.eta,
+        };
+        (-k * u * i, -k * (i + u * g))
+    }
+
+    /// Step limiter like [`SubModel::limit_entry_cap`] for the returning power limit
+    /// (a constant-power sink, negative slope).
+    pub fn limit_entry_cap(&self, u: f64, du: f64, alpha: f64, tol_rel: f64) -> f64 {
+        const LAND: f64 = 1.0 - 1e-4;
+        let ul = self.u_hi;
+        let tol_v = tol_rel * (ul - self.vs).max(1.0);
         if ul.is_finite() && du > 0.0 && u < ul - tol_v && u + alpha * du > ul {
             return LAND * (ul - u) / du;
         }
@@ -354,5 +464,54 @@ mod tests {
         assert_eq!(p.piece, Piece::SubAtLimit);
         let pdc = (2000.0 - p.i * 0.03) * p.i;
         assert!((pdc * 0.95 - 2e6).abs() < 1e-6);
+    }
+
+    /// The converter's output characteristic is continuous at its kinks (the limit
+    /// voltages and V_set), the slopes match finite differences, the power at the limit
+    /// voltages equals the limit, and the input power follows the efficiency law.
+    #[test]
+    fn converter_characteristic() {
+        let c = ConvModel::new(&Converter {
+            id: "C".into(),
+            input_pos_node: 1,
+            input_neg_node: 0,
+            output_pos_node: 2,
+            output_neg_node: 0,
+            set_point_v: 1700.0,
+            droop_ohm: 0.02,
+            max_power_w: 2.5e6,
+            efficiency: 0.96,
+        });
+        for &k in &[c.u_lo, c.vs, c.u_hi] {
+            let (a, b) = (
+                c.eval(k - 1e-9, 1.0).unwrap(),
+                c.eval(k + 1e-9, 1.0).unwrap(),
+            );
+            assert!((a.i - b.i).abs() < 1e-5, "kink {k}");
+            let (pa, pb) = (c.input_power(a.piece, k), c.input_power(b.piece, k));
+            assert!((pa.0 - pb.0).abs() < 1e-3, "input kink {k}");
+        }
+        assert!((c.u_lo * c.eval(c.u_lo, 1.0).unwrap().i + 2.5e6).abs() < 1e-3);
+        assert!((c.u_hi * c.eval(c.u_hi, 1.0).unwrap().i - 2.5e6).abs() < 1e-3);
+        let mut u = 1000.0;
+        while u < 2100.0 {
+            let h = 1e-4;
+            let (a, b) = (c.eval(u, 1.0).unwrap(), c.eval(u + h, 1.0).unwrap());
+            if a.piece == b.piece {
+                assert!(((b.i - a.i) / h - a.g).abs() <= 1e-4 * (1.0 + a.g.abs()));
+                let (pa, pb) = (c.input_power(a.piece, u), c.input_power(b.piece, u + h));
+                assert!(((pb.0 - pa.0) / h - pa.1).abs() <= 1e-4 * (1.0 + pa.1.abs()));
+            }
+            let p_out = -u * a.i;
+            let p_in = c.input_power(a.piece, u).0;
+            let want = if p_out >= 0.0 {
+                p_out / 0.96
+            } else {
+                p_out * 0.96
+            };
+            assert!((p_in - want).abs() <= 1e-9 * (1.0 + want.abs()));
+            assert!(p_out.abs() <= 2.5e6 * (1.0 + 1e-12));
+            u += 0.37;
+        }
     }
 }

@@ -1,6 +1,8 @@
 //! Traction power flow: an abstract DC network of resistive branches, substations
 //! (diode or reversible) and trains (voltage-dependent constant-power loads and
-//! sources), solved by Newton-Raphson on the nodal current equations.
+//! sources), solved by Newton-Raphson on the nodal current equations. An MVDC grid
+//! (cables, bidirectional AC/DC stations) is part of the same network, coupled to the
+//! traction sections by DC/DC converters ([`Converter`]).
 //!
 //! Physics: domain.md section 3; solver safeguards: section 3b; voltage limits:
 //! section 4 (EN 50163). Entry points: [`PowerFlowSolver::solve`] (reusable
@@ -17,10 +19,11 @@ mod tests;
 
 pub use linear::LinearSolverKind;
 pub use network::{
-    Branch, Network, Substation, SubstationKind, TrainElectricalLimits, TrainInjection,
+    Branch, Converter, Network, Substation, SubstationKind, TrainElectricalLimits, TrainInjection,
 };
 pub use solution::{
-    PowerBalance, PowerFlowSolution, SubstationResult, SubstationState, TrainResult, TrainState,
+    ConverterResult, ConverterState, PowerBalance, PowerFlowSolution, SubstationResult,
+    SubstationState, TrainResult, TrainState,
 };
 pub use solver::{PowerFlowSolver, SolverParameters, solve};
 

@@ -35,6 +35,13 @@ pub enum SubstationKind {
         max_inversion_power_w: f64,
         inversion_efficiency: f64,
     },
+    /// A source E behind R without a diode, conducting in both directions:
+    /// `I_out = (E - u) / R`, negative (power taken back) above E. Models an AC/DC
+    /// station feeding an MVDC grid (e.g. a voltage-source converter).
+    Bidirectional {
+        no_load_v: f64,
+        internal_resistance_ohm: f64,
+    },
 }
 
 impl SubstationKind {
@@ -42,7 +49,8 @@ impl SubstationKind {
     pub fn no_load_v(&self) -> f64 {
         match *self {
             SubstationKind::Diode { no_load_v, .. }
-            | SubstationKind::Reversible { no_load_v, .. } => no_load_v,
+            | SubstationKind::Reversible { no_load_v, .. }
+            | SubstationKind::Bidirectional { no_load_v, .. } => no_load_v,
         }
     }
 
@@ -54,6 +62,10 @@ impl SubstationKind {
                 ..
             }
             | SubstationKind::Reversible {
+                internal_resistance_ohm,
+                ..
+            }
+            | SubstationKind::Bidirectional {
                 internal_resistance_ohm,
                 ..
             } => internal_resistance_ohm,
@@ -68,6 +80,37 @@ pub struct Substation {
     pub pos_node: usize,
     pub neg_node: usize,
     pub kind: SubstationKind,
+}
+
+/// DC/DC converter fed from an MVDC grid: a two-port between an input (MVDC) side and
+/// an output (traction) side, bidirectional.
+///
+/// Output side: a voltage source with droop, `u_out = set_point_v - droop_ohm * I_out`
+/// (`I_out` into the output positive node, negative when taking regenerated power
+/// back), with the terminal power `|u_out * I_out|` limited to `max_power_w` in both
+/// directions; at the limit it is a constant-power source (feeding) or sink
+/// (returning). The droop is a control law, not a loss.
+/// Input side: a constant-power device drawing `P_out / efficiency` from the MVDC grid
+/// while feeding and returning `-P_out * efficiency` while taking power back.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Converter {
+    pub id: String,
+    /// MVDC side positive node.
+    pub input_pos_node: usize,
+    /// MVDC side negative node.
+    pub input_neg_node: usize,
+    /// Traction side positive node (busbar).
+    pub output_pos_node: usize,
+    /// Traction side negative (return) node.
+    pub output_neg_node: usize,
+    /// Output voltage at zero current.
+    pub set_point_v: f64,
+    /// Droop: output voltage drop per ampere (> 0).
+    pub droop_ohm: f64,
+    /// Limit on the output terminal power in both directions (may be infinite).
+    pub max_power_w: f64,
+    /// Conversion efficiency in (0, 1], the same in both directions.
+    pub efficiency: f64,
 }
 
 /// Voltage-dependent limits of a train's traction equipment.
@@ -175,6 +218,10 @@ pub struct Network {
     pub reference_node: usize,
     pub branches: Vec<Branch>,
     pub substations: Vec<Substation>,
+    /// MVDC-fed DC/DC converters (their MVDC grid is part of this network: more nodes,
+    /// cables as branches, AC/DC stations as `SubstationKind::Bidirectional`).
+    #[serde(default)]
+    pub converters: Vec<Converter>,
 }
 
 impl Network {
@@ -185,7 +232,47 @@ impl Network {
             reference_node,
             branches: Vec::new(),
             substations: Vec::new(),
+            converters: Vec::new(),
         }
+    }
+
+    /// Adds a node (e.g. of an MVDC grid); returns its index.
+    pub fn add_node(&mut self) -> usize {
+        self.node_count += 1;
+        self.node_count - 1
+    }
+
+    /// Adds a cable of `length_km` at `ohm_per_km` (an ordinary branch); returns its
+    /// index.
+    pub fn add_cable(&mut self, from: usize, to: usize, length_km: f64, ohm_per_km: f64) -> usize {
+        self.add_branch(from, to, length_km * ohm_per_km)
+    }
+
+    /// Adds an AC/DC station feeding an MVDC grid: a bidirectional source of
+    /// `no_load_v` behind `internal_resistance_ohm`; returns its substation index.
+    pub fn add_mvdc_station(
+        &mut self,
+        id: impl Into<String>,
+        pos_node: usize,
+        neg_node: usize,
+        no_load_v: f64,
+        internal_resistance_ohm: f64,
+    ) -> usize {
+        self.add_substation(
+            id,
+            pos_node,
+            neg_node,
+            SubstationKind::Bidirectional {
+                no_load_v,
+                internal_resistance_ohm,
+            },
+        )
+    }
+
+    /// Adds an MVDC-fed DC/DC converter; returns its index.
+    pub fn add_converter(&mut self, converter: Converter) -> usize {
+        self.converters.push(converter);
+        self.converters.len() - 1
     }
 
     /// Adds a conductor; returns its index.
@@ -292,6 +379,38 @@ impl Network {
                         "Rs * max_inversion_power_w / efficiency must be < threshold^2",
                     ));
                 }
+            }
+        }
+        for c in &self.converters {
+            let what = format!("converter {}", c.id);
+            for idx in [
+                c.input_pos_node,
+                c.input_neg_node,
+                c.output_pos_node,
+                c.output_neg_node,
+            ] {
+                node(what.clone(), idx)?;
+            }
+            if c.input_pos_node == c.input_neg_node || c.output_pos_node == c.output_neg_node {
+                return Err(invalid(what, "pos node equals neg node on a side"));
+            }
+            let (vs, rd, pmax, eta) = (c.set_point_v, c.droop_ohm, c.max_power_w, c.efficiency);
+            if !(vs.is_finite() && vs > 0.0) {
+                return Err(invalid(what, "set_point_v must be finite and > 0"));
+            }
+            if !(rd.is_finite() && rd > 0.0) {
+                return Err(invalid(what, "droop_ohm must be finite and > 0"));
+            }
+            if !(eta > 0.0 && eta <= 1.0) {
+                return Err(invalid(what, "efficiency must be in (0, 1]"));
+            }
+            // The feeding limit must lie on the droop line: u (V_set - u) / R_d = P_max
+            // needs a real root, 4 R_d P_max < V_set^2 (see device.rs).
+            if !(pmax > 0.0) || (pmax.is_finite() && 4.0 * rd * pmax >= vs * vs) {
+                return Err(invalid(
+                    what,
+                    "need max_power_w > 0 and 4 droop_ohm max_power_w < set_point_v^2",
+                ));
             }
         }
         for (k, t) in trains.iter().enumerate() {

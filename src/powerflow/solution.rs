@@ -17,6 +17,39 @@ pub enum SubstationState {
     AtLimit,
 }
 
+/// Operating state of an MVDC-fed DC/DC converter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum ConverterState {
+    /// Feeding the traction side on the droop line (output at or below the set point).
+    Conducting,
+    /// Taking power back from the traction side into the MVDC grid, on the droop line.
+    Inverting,
+    /// At `max_power_w`, in the direction given by the sign of `output_power_w`.
+    AtLimit,
+}
+
+/// Result for one converter (same order as `Network::converters`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConverterResult {
+    pub id: String,
+    /// MVDC side voltage `V_in_pos - V_in_neg`.
+    pub input_voltage_v: f64,
+    /// Current drawn from the MVDC positive node (negative when returning power).
+    pub input_current_a: f64,
+    /// Power drawn from the MVDC grid, `input_voltage_v * input_current_a` (negative
+    /// when returning power).
+    pub input_power_w: f64,
+    /// Traction side voltage `V_out_pos - V_out_neg`.
+    pub output_voltage_v: f64,
+    /// Current into the traction positive node (negative when taking power back).
+    pub output_current_a: f64,
+    /// Power delivered to the traction side (negative when taking power back).
+    pub output_power_w: f64,
+    /// Conversion loss `input_power_w - output_power_w` (>= 0).
+    pub loss_w: f64,
+    pub state: ConverterState,
+}
+
 /// Operating state of a train.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum TrainState {
@@ -79,16 +112,22 @@ pub struct TrainResult {
     pub state: TrainState,
 }
 
-/// Power balance check: `supply_w` = rectifier source power + regenerated power fed in;
-/// `demand_w` = traction consumption + conductor, substation internal, inversion and
-/// leakage losses + power returned by inverters.
+/// Power balance check: `supply_w` = rectifier source power (MVDC stations included) +
+/// regenerated power fed in; `demand_w` = traction consumption + conductor, substation
+/// internal, inversion, converter and leakage losses + power returned by inverters and
+/// MVDC stations.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PowerBalance {
     pub supply_w: f64,
     pub demand_w: f64,
-    /// `|supply - demand| / (max(supply, demand) + curtailed power)`, at least 1 W in
-    /// the denominator (curtailed power counts so that a floating network, where nearly
-    /// all regenerated power is burned on board, is measured against the gross power).
+    /// Power of the remaining KCL residuals f, `sum_i V_i f_i` (at most the KCL
+    /// tolerance times `sum_i |V_i|`). By Tellegen's theorem `demand - supply` equals it
+    /// exactly when every term is booked.
+    pub residual_power_w: f64,
+    /// `|supply - demand + residual| / (max(supply, demand) + curtailed power)`, at
+    /// least 1 W in the denominator (curtailed power counts so that a floating network,
+    /// where nearly all regenerated power is burned on board, is measured against the
+    /// gross power).
     pub relative_error: f64,
 }
 
@@ -101,7 +140,10 @@ pub struct PowerFlowSolution {
     pub branch_currents_a: Vec<f64>,
     pub substations: Vec<SubstationResult>,
     pub trains: Vec<TrainResult>,
+    pub converters: Vec<ConverterResult>,
     pub conductor_loss_w: f64,
+    /// Conversion losses of all converters.
+    pub converter_loss_w: f64,
     pub substation_internal_loss_w: f64,
     pub inversion_loss_w: f64,
     pub returned_power_w: f64,

@@ -4,6 +4,9 @@
 //! the sum of currents leaving it into branches, leakage and devices (KCL). Each device
 //! is continuous and piecewise smooth; the Jacobian uses the derivative of the piece
 //! active at the current iterate (a semismooth Newton / active-set method).
+//! A DC/DC converter is a two-port: its output side is a device like the others; its
+//! input (MVDC) side draws `P_in(u_out) / u_in`, stamped with the coupling
+//! `d i_in / d u_out` too (an unsymmetric Jacobian; both LU paths take it).
 //!
 //! Safeguards (domain.md section 3b, plus what the property tests found):
 //! - backtracking (Armijo) line search on the squared current residual, used from the
@@ -38,11 +41,12 @@
 //! `voltage_collapse` set and the unserved power per train.
 
 use super::PowerFlowError;
-use super::device::{Piece, Point, SubModel, TrainModel};
+use super::device::{ConvModel, Piece, Point, SubModel, TrainModel};
 use super::linear::{DenseLu, LinearSolverKind, NO_SLOT, Singular, SparseLu};
 use super::network::{Network, TrainInjection};
 use super::solution::{
-    PowerBalance, PowerFlowSolution, SubstationResult, SubstationState, TrainResult, TrainState,
+    ConverterResult, ConverterState, PowerBalance, PowerFlowSolution, SubstationResult,
+    SubstationState, TrainResult, TrainState,
 };
 
 /// Numerical settings of the power-flow solver.
@@ -170,8 +174,13 @@ struct Linear {
     node_of: Vec<usize>,
     diag: Vec<usize>,
     branch_st: Vec<Stamp>,
-    /// Substations first, then trains.
+    /// Substations first, then trains, then converter output sides.
     dev_st: Vec<Stamp>,
+    /// Converter input sides (self terms).
+    conv_in_st: Vec<Stamp>,
+    /// Converter coupling terms: rows input (pos, neg) x columns output (pos, neg):
+    /// (ip,op), (ip,on), (in,op), (in,on).
+    conv_x_st: Vec<[usize; 4]>,
 }
 
 impl Linear {
@@ -198,7 +207,23 @@ impl Linear {
             .iter()
             .map(|b| (b.from, b.to))
             .chain(net.substations.iter().map(|s| (s.pos_node, s.neg_node)))
-            .chain(trains.iter().map(|t| (t.pos_node, t.neg_node)));
+            .chain(trains.iter().map(|t| (t.pos_node, t.neg_node)))
+            .chain(net.converters.iter().flat_map(|c| {
+                let (ip, ineg, op, on) = (
+                    c.input_pos_node,
+                    c.input_neg_node,
+                    c.output_pos_node,
+                    c.output_neg_node,
+                );
+                [
+                    (op, on),
+                    (ip, ineg),
+                    (ip, op),
+                    (ip, on),
+                    (ineg, op),
+                    (ineg, on),
+                ]
+            }));
         if self.use_dense {
             self.dense.set_size(m);
         } else {
@@ -248,7 +273,33 @@ impl Linear {
                 .map(|s| stamp(self, s.pos_node, s.neg_node)),
         );
         dst.extend(trains.iter().map(|t| stamp(self, t.pos_node, t.neg_node)));
+        dst.extend(
+            net.converters
+                .iter()
+                .map(|c| stamp(self, c.output_pos_node, c.output_neg_node)),
+        );
         self.dev_st = dst;
+        let mut cst = std::mem::take(&mut self.conv_in_st);
+        cst.clear();
+        cst.extend(
+            net.converters
+                .iter()
+                .map(|c| stamp(self, c.input_pos_node, c.input_neg_node)),
+        );
+        self.conv_in_st = cst;
+        let mut xst = std::mem::take(&mut self.conv_x_st);
+        xst.clear();
+        xst.extend(net.converters.iter().map(|c| {
+            let (ip, ineg) = (self.unk[c.input_pos_node], self.unk[c.input_neg_node]);
+            let (op, on) = (self.unk[c.output_pos_node], self.unk[c.output_neg_node]);
+            [
+                slot(self, ip, op),
+                slot(self, ip, on),
+                slot(self, ineg, op),
+                slot(self, ineg, on),
+            ]
+        }));
+        self.conv_x_st = xst;
         let len = if self.use_dense {
             self.dense.value_len()
         } else {
@@ -269,6 +320,17 @@ impl Linear {
         }
     }
 
+    /// Adds a converter's coupling `g_x = d i_in / d u_out` (input current leaving the
+    /// input positive node, output voltage `V_op - V_on`).
+    fn add_coupling(&mut self, c: usize, gx: f64) {
+        let [pp, pn, np, nn] = self.conv_x_st[c];
+        for (slot, sign) in [(pp, 1.0), (pn, -1.0), (np, -1.0), (nn, 1.0)] {
+            if slot != NO_SLOT {
+                self.values[slot] += sign * gx;
+            }
+        }
+    }
+
     fn solve(&mut self, rhs: &mut [f64]) -> Result<(), Singular> {
         if self.use_dense {
             self.dense.solve(&self.values, rhs)
@@ -284,6 +346,8 @@ struct Eval {
     v: Vec<f64>,
     f: Vec<f64>,
     pts: Vec<Point>,
+    /// Converter input sides.
+    cin: Vec<ConvIn>,
     /// Sum of squared residuals over the unknown nodes.
     merit: f64,
     /// Largest |residual| over all nodes.
@@ -293,12 +357,22 @@ struct Eval {
     out_of_box: bool,
 }
 
+/// Input side of a converter at one iterate: current leaving the input positive node,
+/// its derivatives in the input and the output voltage.
+#[derive(Debug, Clone, Copy, Default)]
+struct ConvIn {
+    i: f64,
+    g_in: f64,
+    g_x: f64,
+}
+
 /// Immutable description of one Newton problem (network, trains, scaled models).
 struct Problem<'a> {
     net: &'a Network,
     trains: &'a [TrainInjection],
     subs: &'a [SubModel],
     tms: &'a [TrainModel],
+    convs: &'a [ConvModel],
     params: &'a SolverParameters,
     v_ref: f64,
     /// Bound on |device voltage| (see `voltage_cap`).
@@ -307,22 +381,27 @@ struct Problem<'a> {
 
 impl Problem<'_> {
     fn dev_nodes(&self, k: usize) -> (usize, usize) {
-        let ns = self.subs.len();
+        let (ns, nt) = (self.subs.len(), self.tms.len());
         if k < ns {
             let s = &self.net.substations[k];
             (s.pos_node, s.neg_node)
-        } else {
+        } else if k < ns + nt {
             let t = &self.trains[k - ns];
             (t.pos_node, t.neg_node)
+        } else {
+            let c = &self.net.converters[k - ns - nt];
+            (c.output_pos_node, c.output_neg_node)
         }
     }
 
     fn piece_slope(&self, k: usize, piece: Piece, u: f64) -> f64 {
-        let ns = self.subs.len();
+        let (ns, nt) = (self.subs.len(), self.tms.len());
         if k < ns {
             self.subs[k].piece_eval(piece, u).1
-        } else {
+        } else if k < ns + nt {
             self.tms[k - ns].piece_eval(piece, u).1
+        } else {
+            self.convs[k - ns - nt].piece_eval(piece, u).1
         }
     }
 
@@ -335,6 +414,7 @@ impl Problem<'_> {
         e.f.clear();
         e.f.resize(net.node_count, 0.0);
         e.pts.clear();
+        e.cin.clear();
         e.valid = true;
         e.out_of_box = false;
         let cap = self.u_cap;
@@ -376,6 +456,39 @@ impl Problem<'_> {
                     });
                 }
             }
+        }
+        for (c, m) in net.converters.iter().zip(self.convs) {
+            let uo = e.v[c.output_pos_node] - e.v[c.output_neg_node];
+            let ui = e.v[c.input_pos_node] - e.v[c.input_neg_node];
+            e.out_of_box |= uo.abs() > cap || ui.abs() > cap;
+            let Some(pt) = m.eval(uo, umin) else {
+                e.valid = false;
+                e.pts.push(Point {
+                    i: 0.0,
+                    g: 0.0,
+                    piece: Piece::CvFeed,
+                });
+                e.cin.push(ConvIn::default());
+                continue;
+            };
+            e.f[c.output_pos_node] += pt.i;
+            e.f[c.output_neg_node] -= pt.i;
+            e.pts.push(pt);
+            // Input side: constant power P_in(u_out), i_in = P_in / u_in.
+            let (p_in, dp_in) = m.input_power(pt.piece, uo);
+            let ci = if ui > umin {
+                ConvIn {
+                    i: p_in / ui,
+                    g_in: -p_in / (ui * ui),
+                    g_x: dp_in / ui,
+                }
+            } else {
+                e.valid &= p_in == 0.0;
+                ConvIn::default()
+            };
+            e.f[c.input_pos_node] += ci.i;
+            e.f[c.input_neg_node] -= ci.i;
+            e.cin.push(ci);
         }
         let mut merit = 0.0;
         let mut max_f: f64 = 0.0;
@@ -451,6 +564,11 @@ impl NewtonState {
             let du = du_of(s.pos_node) - du_of(s.neg_node);
             alpha = m.limit_entry_cap(u, du, alpha, tol * (m.u_limit - m.uth).max(1.0));
         }
+        for (c, m) in prob.net.converters.iter().zip(prob.convs) {
+            let u = self.cur.v[c.output_pos_node] - self.cur.v[c.output_neg_node];
+            let du = du_of(c.output_pos_node) - du_of(c.output_neg_node);
+            alpha = m.limit_entry_cap(u, du, alpha, tol);
+        }
         alpha
     }
 
@@ -464,7 +582,8 @@ impl NewtonState {
         secant: bool,
     ) -> Result<usize, Fail> {
         let p = prob.params;
-        let ndev = prob.subs.len() + prob.tms.len();
+        let ndev = prob.subs.len() + prob.tms.len() + prob.convs.len();
+        let nc0 = prob.subs.len() + prob.tms.len();
         self.cur.v.clear();
         self.cur.v.extend_from_slice(start);
         self.cur.v[prob.net.reference_node] = 0.0;
@@ -502,6 +621,33 @@ impl NewtonState {
                     g = if u > 0.0 { (pt.i / u).max(0.0) } else { 0.0 };
                 }
                 lin.dev_st[k].add(&mut lin.values, g);
+            }
+            for (c, ci) in self.cur.cin.iter().enumerate() {
+                let mut g_in = ci.g_in;
+                if secant && g_in < 0.0 {
+                    let (a, b) = (
+                        prob.net.converters[c].input_pos_node,
+                        prob.net.converters[c].input_neg_node,
+                    );
+                    let u = self.cur.v[a] - self.cur.v[b];
+                    g_in = if u > 0.0 { (ci.i / u).max(0.0) } else { 0.0 };
+                }
+                lin.conv_in_st[c].add(&mut lin.values, g_in);
+                // Coupling, averaged like the output slope for a chattering converter
+                // (the efficiency factor switches at V_set).
+                let k = nc0 + c;
+                let mut g_x = ci.g_x;
+                let piece = self.cur.pts[k].piece;
+                if self.switches[k] > p.max_switches_before_relax && self.other[k] != piece {
+                    let cv = &prob.net.converters[c];
+                    let uo = self.cur.v[cv.output_pos_node] - self.cur.v[cv.output_neg_node];
+                    let ui = self.cur.v[cv.input_pos_node] - self.cur.v[cv.input_neg_node];
+                    let g2 = prob.convs[c].input_power(self.other[k], uo).1 / ui;
+                    if g2.is_finite() {
+                        g_x = 0.5 * (g_x + g2);
+                    }
+                }
+                lin.add_coupling(c, g_x);
             }
             self.d.clear();
             self.d.extend(lin.node_of.iter().map(|&i| -self.cur.f[i]));
@@ -585,6 +731,7 @@ pub struct PowerFlowSolver {
     st: NewtonState,
     subs: Vec<SubModel>,
     tms: Vec<TrainModel>,
+    convs: Vec<ConvModel>,
     lo_v: Vec<f64>,
 }
 
@@ -629,6 +776,8 @@ impl PowerFlowSolver {
         self.subs.clear();
         self.subs
             .extend(net.substations.iter().map(|s| SubModel::new(&s.kind)));
+        self.convs.clear();
+        self.convs.extend(net.converters.iter().map(ConvModel::new));
         let v_ref = reference_voltage(net, trains);
         let flat = self.flat_start(net, trains, &params, v_ref)?;
 
@@ -710,7 +859,7 @@ impl PowerFlowSolver {
         self.st.cur.v.clear();
         self.st.cur.v.extend_from_slice(&lo_v);
         self.lo_v = lo_v;
-        let prob = ctx.problem(&self.subs, &self.tms);
+        let prob = ctx.problem(&self.subs, &self.tms, &self.convs);
         prob.evaluate(&self.lin.unk, &mut self.st.cur);
         self.build_solution(&ctx, lo, lo < 1.0, lo_it)
     }
@@ -724,7 +873,7 @@ impl PowerFlowSolver {
         secant: bool,
     ) -> Result<usize, Fail> {
         self.set_scale(ctx.trains, scale);
-        let prob = ctx.problem(&self.subs, &self.tms);
+        let prob = ctx.problem(&self.subs, &self.tms, &self.convs);
         let r = self.st.run(&prob, &mut self.lin, start, secant);
         ctx.total += self.st.last_iterations;
         r
@@ -772,12 +921,22 @@ impl PowerFlowSolver {
             inject(t.pos_node, v_ref * gt);
             inject(t.neg_node, -v_ref * gt);
         }
+        // Converter outputs on their droop line (V_set behind R_d); input sides omitted.
+        for c in &net.converters {
+            let ci = c.set_point_v / c.droop_ohm;
+            inject(c.output_pos_node, ci);
+            inject(c.output_neg_node, -ci);
+        }
         let ns = net.substations.len();
+        let nt = trains.len();
         for (k, s) in net.substations.iter().enumerate() {
             lin.dev_st[k].add(&mut lin.values, 1.0 / s.kind.internal_resistance_ohm());
         }
-        for k in 0..trains.len() {
+        for k in 0..nt {
             lin.dev_st[ns + k].add(&mut lin.values, gt);
+        }
+        for (k, c) in net.converters.iter().enumerate() {
+            lin.dev_st[ns + nt + k].add(&mut lin.values, 1.0 / c.droop_ohm);
         }
         lin.solve(&mut rhs)
             .map_err(|_| PowerFlowError::SingularSystem)?;
@@ -899,13 +1058,52 @@ impl PowerFlowSolver {
             });
         }
 
+        let nt = trains.len();
+        let mut converters = Vec::with_capacity(net.converters.len());
+        let mut conv_loss = 0.0;
+        for (k, (c, m)) in net.converters.iter().zip(&self.convs).enumerate() {
+            let pt = e.pts[ns + nt + k];
+            let ci = e.cin[k];
+            let uo = v[c.output_pos_node] - v[c.output_neg_node];
+            let ui = v[c.input_pos_node] - v[c.input_neg_node];
+            let output_power_w = -uo * pt.i;
+            let input_power_w = m.input_power(pt.piece, uo).0;
+            let loss_w = input_power_w - output_power_w;
+            conv_loss += loss_w;
+            let state = match pt.piece {
+                Piece::CvFeedLimit | Piece::CvReturnLimit => ConverterState::AtLimit,
+                Piece::CvReturn => ConverterState::Inverting,
+                _ => ConverterState::Conducting,
+            };
+            converters.push(ConverterResult {
+                id: c.id.clone(),
+                input_voltage_v: ui,
+                input_current_a: ci.i,
+                input_power_w,
+                output_voltage_v: uo,
+                output_current_a: -pt.i,
+                output_power_w,
+                loss_w,
+                state,
+            });
+        }
+
         let supply_w = src + regen;
-        let demand_w =
-            traction + conductor_loss_w + internal + inv_loss + returned + leakage_loss_w;
+        let demand_w = traction
+            + conductor_loss_w
+            + internal
+            + inv_loss
+            + returned
+            + leakage_loss_w
+            + conv_loss;
         // Relative to the gross power of the step: with every substation blocked the net
         // supply is only the leakage, while megawatts are burned on board.
         let gross = (supply_w.max(demand_w) + curtailed).max(1.0);
-        let relative_error = (supply_w - demand_w).abs() / gross;
+        // Tellegen: demand - supply = sum_i V_i f_i exactly, f the remaining KCL
+        // residuals. Their power (up to kcl_tolerance_a * sum |V|, milliwatts at MVDC
+        // voltages) is reported apart, so the check measures the bookkeeping alone.
+        let residual_power_w: f64 = v.iter().zip(&e.f).map(|(vi, fi)| vi * fi).sum();
+        let relative_error = (supply_w - demand_w + residual_power_w).abs() / gross;
         if relative_error > params.balance_tolerance_rel {
             return Err(PowerFlowError::BalanceMismatch {
                 supply_w,
@@ -918,6 +1116,8 @@ impl PowerFlowSolver {
             branch_currents_a,
             substations,
             trains: out_trains,
+            converters,
+            converter_loss_w: conv_loss,
             conductor_loss_w,
             substation_internal_loss_w: internal,
             inversion_loss_w: inv_loss,
@@ -936,6 +1136,7 @@ impl PowerFlowSolver {
             balance: PowerBalance {
                 supply_w,
                 demand_w,
+                residual_power_w,
                 relative_error,
             },
             linear_solver: if self.lin.use_dense {
@@ -959,12 +1160,18 @@ struct Ctx<'a> {
 }
 
 impl<'a> Ctx<'a> {
-    fn problem<'b>(&'b self, subs: &'b [SubModel], tms: &'b [TrainModel]) -> Problem<'b> {
+    fn problem<'b>(
+        &'b self,
+        subs: &'b [SubModel],
+        tms: &'b [TrainModel],
+        convs: &'b [ConvModel],
+    ) -> Problem<'b> {
         Problem {
             net: self.net,
             trains: self.trains,
             subs,
             tms,
+            convs,
             params: self.params,
             v_ref: self.v_ref,
             u_cap: self.u_cap,
@@ -973,7 +1180,7 @@ impl<'a> Ctx<'a> {
 }
 
 /// Largest source voltage a device can see: substation no-load and inversion
-/// thresholds, trains' regeneration curtailment end. Infinite when a regenerating
+/// thresholds, converter set points, trains' regeneration curtailment end. Infinite when a regenerating
 /// train has no curtailment (nothing then bounds the voltage).
 fn voltage_cap(net: &Network, trains: &[TrainInjection]) -> f64 {
     let mut cap: f64 = 0.0;
@@ -987,6 +1194,9 @@ fn voltage_cap(net: &Network, trains: &[TrainInjection]) -> f64 {
             cap = cap.max(inversion_threshold_v);
         }
     }
+    for c in &net.converters {
+        cap = cap.max(c.set_point_v);
+    }
     for t in trains {
         if t.requested_power_w < 0.0 {
             if !t.limits.has_regen_curtailment() {
@@ -999,12 +1209,19 @@ fn voltage_cap(net: &Network, trains: &[TrainInjection]) -> f64 {
     if cap > 0.0 { cap } else { f64::INFINITY }
 }
 
-/// Voltage scale of the problem: mean substation no-load voltage; without substations
+/// Voltage scale of the problem: mean of the substation no-load voltages and converter
+/// set points; without either
 /// the trains' regen curtailment start or full-traction voltage; else 1 V.
 fn reference_voltage(net: &Network, trains: &[TrainInjection]) -> f64 {
-    if !net.substations.is_empty() {
-        let sum: f64 = net.substations.iter().map(|s| s.kind.no_load_v()).sum();
-        return sum / net.substations.len() as f64;
+    let n = net.substations.len() + net.converters.len();
+    if n > 0 {
+        let sum: f64 = net
+            .substations
+            .iter()
+            .map(|s| s.kind.no_load_v())
+            .sum::<f64>()
+            + net.converters.iter().map(|c| c.set_point_v).sum::<f64>();
+        return sum / n as f64;
     }
     trains
         .iter()

@@ -120,7 +120,7 @@ fn check_solution(
         f[s.neg_node] += r.current_a;
         // Characteristic, checked from the numbers (not the code's piece selection).
         let (e, rs) = (s.kind.no_load_v(), s.kind.internal_resistance_ohm());
-        if r.current_a > 1e-9 {
+        if r.current_a > 1e-9 || matches!(s.kind, SubstationKind::Bidirectional { .. }) {
             assert!(
                 (e - r.voltage_v - r.current_a * rs).abs() < 1e-6,
                 "rectifier law"
@@ -161,6 +161,44 @@ fn check_solution(
             }
         }
     }
+    assert_eq!(sol.converters.len(), net.converters.len());
+    let mut conv_loss = 0.0;
+    for (c, r) in net.converters.iter().zip(&sol.converters) {
+        let (uo, ui) = (
+            v[c.output_pos_node] - v[c.output_neg_node],
+            v[c.input_pos_node] - v[c.input_neg_node],
+        );
+        assert_eq!((r.output_voltage_v, r.input_voltage_v), (uo, ui));
+        f[c.output_pos_node] -= r.output_current_a;
+        f[c.output_neg_node] += r.output_current_a;
+        f[c.input_pos_node] += r.input_current_a;
+        f[c.input_neg_node] -= r.input_current_a;
+        let po = r.output_power_w;
+        assert!((po - uo * r.output_current_a).abs() <= 1e-9 * (1.0 + po.abs()));
+        assert!(
+            (r.input_power_w - ui * r.input_current_a).abs()
+                <= 1e-9 * (1.0 + r.input_power_w.abs())
+        );
+        // Efficiency law in both directions, power limit, droop law off the limit.
+        let pin = if po >= 0.0 {
+            po / c.efficiency
+        } else {
+            po * c.efficiency
+        };
+        assert!((r.input_power_w - pin).abs() <= 1e-9 * (1.0 + pin.abs()));
+        assert!(r.loss_w >= 0.0 && (r.loss_w - (r.input_power_w - po)).abs() < 1e-6);
+        assert!(po.abs() <= c.max_power_w * (1.0 + 1e-12));
+        if r.state == ConverterState::AtLimit {
+            assert!((po.abs() - c.max_power_w).abs() <= 1e-9 * c.max_power_w);
+        } else {
+            assert!(
+                (uo - (c.set_point_v - c.droop_ohm * r.output_current_a)).abs() < 1e-6,
+                "droop law"
+            );
+        }
+        conv_loss += r.loss_w;
+    }
+    assert!((conv_loss - sol.converter_loss_w).abs() <= 1e-9 * (1.0 + conv_loss));
     let max_f = f.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     assert!(max_f < 1e-6, "KCL residual {max_f} A");
     assert!(sol.max_kcl_residual_a < 1e-6);
@@ -172,11 +210,17 @@ fn check_solution(
         + sol.substation_internal_loss_w
         + sol.inversion_loss_w
         + sol.returned_power_w
-        + sol.leakage_loss_w;
+        + sol.leakage_loss_w
+        + sol.converter_loss_w;
     let gross = supply.max(demand) + sol.curtailed_power_w;
+    // Residual power from the KCL residuals recomputed here (Tellegen: demand - supply
+    // = sum V_i f_i); it is small: |f| < 1e-6 A at every node.
+    let res: f64 = v.iter().zip(&f).map(|(vi, fi)| vi * fi).sum();
+    let vsum: f64 = v.iter().map(|x| x.abs()).sum();
+    assert!(res.abs() <= 1e-6 * vsum);
     assert!(
-        (supply - demand).abs() < 1e-6 * gross.max(1.0),
-        "balance {supply} vs {demand}"
+        (supply - demand + res).abs() < 1e-6 * gross.max(1.0),
+        "balance {supply} vs {demand}, residual {res}"
     );
 }
 
@@ -561,7 +605,8 @@ impl Rng {
 
 /// Random meshed network: node 0 = reference, rail nodes 1..=nr (a tree to the
 /// reference), positive nodes above (a tree plus extra mesh branches), 1-3 substations
-/// (diode or reversible), 0-7 trains between -3 and +4 MW.
+/// (diode or reversible), 0-7 trains between -3 and +4 MW; in 30 % of the cases an
+/// MVDC grid with converters.
 fn random_case(seed: u64) -> (Network, Vec<TrainInjection>) {
     random_case_with(seed, 8, 1.0, 0.0)
 }
@@ -631,6 +676,37 @@ fn random_case_with(
             limits.traction_zero_v = 0.0;
         }
         trains.push(train(p0 + g.below(np), rail(&mut g), p, limits));
+    }
+    // Sometimes an MVDC grid (appended nodes, a cable tree, 1-2 stations with the
+    // reference as return) feeding 1-2 converters onto random positive nodes.
+    if g.unit() < 0.3 {
+        let nm = 1 + g.below(3);
+        let m0 = net.node_count;
+        for k in 0..nm {
+            net.add_node();
+            if k > 0 {
+                let to = m0 + g.below(k);
+                net.add_cable(m0 + k, to, g.range(1.0, 20.0), g.range(0.05, 0.15));
+            }
+        }
+        for s in 0..1 + g.below(2) {
+            let (e, r) = (g.range(10e3, 20e3), g.range(0.2, 1.0));
+            net.add_mvdc_station(format!("M{s}"), m0 + g.below(nm), 0, e, r);
+        }
+        for c in 0..1 + g.below(2) {
+            let conv = Converter {
+                id: format!("C{c}"),
+                input_pos_node: m0 + g.below(nm),
+                input_neg_node: 0,
+                output_pos_node: p0 + g.below(np),
+                output_neg_node: rail(&mut g),
+                set_point_v: g.range(1600.0, 1700.0),
+                droop_ohm: g.range(0.01, 0.05),
+                max_power_w: g.range(1e6, 5e6),
+                efficiency: g.range(0.9, 0.99),
+            };
+            net.add_converter(conv);
+        }
     }
     (net, trains)
 }
@@ -721,5 +797,202 @@ fn reused_solver_matches_fresh_dense_solves() {
             );
         }
         warm = Some(s.node_voltages_v.clone());
+    }
+}
+
+// --- MVDC grid and DC/DC converters ---------------------------------------------
+
+/// MVDC station: 20 kV no load behind 0.5 ohm; a 10 km cable of 0.1 ohm/km to the
+/// converters' MVDC bus (R = 0.5 + 1.0 = 1.5 ohm in total).
+const EM: f64 = 20e3;
+const RM: f64 = 0.5;
+const R_MVDC: f64 = RM + 10.0 * 0.1;
+/// Converters: set point 1700 V, droop 0.02 ohm, efficiency 0.96; each feeds its own
+/// section, a train 2 km away over a loop resistance of 0.04 ohm/km (0.08 ohm).
+const VSET: f64 = 1700.0;
+const RD: f64 = 0.02;
+const ETA: f64 = 0.96;
+const RL: f64 = 0.08;
+
+/// Node 0 = reference (MVDC and traction returns), 1 = MVDC station bus, 2 = MVDC bus
+/// of the converters; section k: converter output node 3 + 2k, train node 4 + 2k. The
+/// sections are connected only through the MVDC grid. Returns the train nodes.
+fn mvdc_sections(sections: usize, max_power_w: f64) -> (Network, Vec<usize>) {
+    let mut net = Network::new(3, 0);
+    net.add_mvdc_station("M", 1, 0, EM, RM);
+    net.add_cable(1, 2, 10.0, 0.1);
+    let mut nodes = Vec::new();
+    for k in 0..sections {
+        let (out, tr) = (net.add_node(), net.add_node());
+        net.add_branch(out, tr, RL);
+        net.add_converter(Converter {
+            id: format!("C{k}"),
+            input_pos_node: 2,
+            input_neg_node: 0,
+            output_pos_node: out,
+            output_neg_node: 0,
+            set_point_v: VSET,
+            droop_ohm: RD,
+            max_power_w,
+            efficiency: ETA,
+        });
+        nodes.push(tr);
+    }
+    (net, nodes)
+}
+
+/// Without load the converter sits at its set point and the MVDC grid at no load (up
+/// to the leakage currents: 1e-8 S at 1.7 kV moves the output by < 1e-6 V).
+#[test]
+fn converter_without_load_sits_at_set_point() {
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = mvdc_sections(1, 6e6);
+        for trains in [vec![], vec![train(nodes[0], 0, 0.0, nominal())]] {
+            let sol = solve(&net, &trains, &pr, None).unwrap();
+            check_solution(&net, &trains, &sol, &pr);
+            let c = &sol.converters[0];
+            assert!((c.output_voltage_v - VSET).abs() < 1e-5, "{c:?}");
+            assert!((c.input_voltage_v - EM).abs() < 1e-2, "{c:?}");
+            // Leakage of the two traction nodes: 2 * 1e-8 S * 1700^2 V^2 = 0.058 W.
+            assert!(c.output_power_w.abs() < 0.1 && c.input_power_w.abs() < 0.1);
+            assert!((sol.node_voltages_v[nodes[0]] - VSET).abs() < 1e-5);
+        }
+    }
+}
+
+/// One 3 MW train fed by one converter from one MVDC station. Traction side:
+/// V_t = V_set - (R_d + R_l) I and V_t I = P give
+/// V_t = (V_set + sqrt(V_set^2 - 4 (R_d + R_l) P)) / 2 = (1700 + sqrt(2.89e6 - 1.2e6))/2
+/// = 1500 V, I = 2000 A, V_out = 1700 - 0.02 * 2000 = 1660 V, P_out = 3.32 MW,
+/// P_in = P_out / 0.96 = 3.458333 MW. MVDC side: u_in = E_m - R I_in, u_in I_in = P_in:
+/// u_in = (E_m + sqrt(E_m^2 - 4 R P_in)) / 2 = (2e4 + sqrt(4e8 - 2.075e7)) / 2 =
+/// 19737.17 V, I_in = 175.219 A; the station supplies E_m I_in = 3.504386 MW =
+/// P + R_l I^2 (0.32 MW) + conversion loss (138.33 kW) + R I_in^2 (46.05 kW).
+/// MVDC quantities are compared to 1e-5: the leakage (1e-8 S at 20 kV, about 4 W per
+/// MVDC node) shifts them by about 2e-6.
+#[test]
+fn converter_fed_train_matches_closed_form() {
+    let p = 3e6;
+    let vt = (VSET + (VSET * VSET - 4.0 * (RD + RL) * p).sqrt()) / 2.0;
+    let i = p / vt;
+    let (vo, po) = (VSET - RD * i, (VSET - RD * i) * i);
+    let pin = po / ETA;
+    let ui = (EM + (EM * EM - 4.0 * R_MVDC * pin).sqrt()) / 2.0;
+    let ii = pin / ui;
+    assert!((vt - 1500.0).abs() < 1e-9 && (vo - 1660.0).abs() < 1e-9);
+    assert!((ui - 19737.17).abs() < 0.01 && (EM * ii - 3.504386e6).abs() < 1.0);
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = mvdc_sections(1, 6e6);
+        let trains = [train(nodes[0], 0, p, nominal())];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert_eq!(sol.trains[0].state, TrainState::Motoring);
+        assert!(rel(sol.trains[0].voltage_v, vt) < 1e-6);
+        let c = &sol.converters[0];
+        assert_eq!(c.state, ConverterState::Conducting);
+        assert!(rel(c.output_voltage_v, vo) < 1e-6);
+        assert!(rel(c.output_current_a, i) < 1e-6);
+        assert!(rel(c.output_power_w, po) < 1e-6);
+        assert!(rel(c.input_power_w, pin) < 1e-6);
+        assert!(rel(c.input_voltage_v, ui) < 1e-5);
+        assert!(rel(c.input_current_a, ii) < 1e-5);
+        assert!(rel(sol.converter_loss_w, pin - po) < 1e-6);
+        let st = &sol.substations[0];
+        assert_eq!(st.state, SubstationState::Conducting);
+        assert!(rel(st.current_a, ii) < 1e-5);
+        assert!(rel(st.source_power_w, EM * ii) < 1e-5);
+        assert!(rel(st.internal_loss_w, RM * ii * ii) < 1e-5);
+        assert!(sol.balance.relative_error < 1e-6);
+    }
+}
+
+/// A 1.5 MW regenerating train in section A, a 3 MW motoring train in section B, the
+/// sections connected only through the MVDC grid. Section A (converter absorbing on the
+/// droop line): V_t = V_set + (R_d + R_l) I, V_t I = 1.5 MW give
+/// I = (-1700 + sqrt(1700^2 + 4 * 0.1 * 1.5e6)) / 0.2 = 840.771 A, V_t = 1784.08 V
+/// (below the 1800 V curtailment start), V_out = 1716.815 V, P_out = -1.443448 MW,
+/// P_in = 0.96 P_out = -1.385710 MW (returned into the MVDC grid). Section B as in
+/// `converter_fed_train_matches_closed_form`: P_in = 3.458333 MW. Both converters sit
+/// on the same MVDC bus, so the station sees P = 2.072623 MW behind R = 1.5 ohm:
+/// u_in = (2e4 + sqrt(4e8 - 6 P)) / 2 = 19843.33 V, I_in = 104.449 A, station power
+/// E_m I_in = 2.088987 MW < 3 MW, B's demand: A's energy reaches B through the grid.
+#[test]
+fn regeneration_crosses_sections_through_mvdc() {
+    let r = RD + RL;
+    let ia = (-VSET + (VSET * VSET + 4.0 * r * 1.5e6).sqrt()) / (2.0 * r);
+    let po_a = -(VSET + RD * ia) * ia;
+    let pin_a = ETA * po_a;
+    let vt_b = (VSET + (VSET * VSET - 4.0 * r * 3e6).sqrt()) / 2.0;
+    let ib = 3e6 / vt_b;
+    let pin_b = (VSET - RD * ib) * ib / ETA;
+    let ptot = pin_a + pin_b;
+    let ui = (EM + (EM * EM - 4.0 * R_MVDC * ptot).sqrt()) / 2.0;
+    let ii = ptot / ui;
+    assert!((ia - 840.771).abs() < 1e-3 && (EM * ii - 2.088987e6).abs() < 1.0);
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = mvdc_sections(2, 6e6);
+        let trains = [
+            train(nodes[0], 0, -1.5e6, nominal()),
+            train(nodes[1], 0, 3e6, nominal()),
+        ];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        assert_eq!(sol.trains[0].state, TrainState::Regenerating);
+        assert_eq!(sol.trains[1].state, TrainState::Motoring);
+        assert_eq!(sol.curtailed_power_w, 0.0);
+        let (a, b) = (&sol.converters[0], &sol.converters[1]);
+        assert_eq!(a.state, ConverterState::Inverting);
+        assert_eq!(b.state, ConverterState::Conducting);
+        assert!(rel(sol.trains[0].voltage_v, VSET + r * ia) < 1e-6);
+        assert!(rel(a.output_power_w, po_a) < 1e-6);
+        assert!(rel(a.input_power_w, pin_a) < 1e-6);
+        assert!(rel(b.input_power_w, pin_b) < 1e-6);
+        // A -> MVDC -> B: the station supplies less than B alone consumes.
+        let st = &sol.substations[0];
+        assert!(rel(st.source_power_w, EM * ii) < 1e-5);
+        assert!(st.source_power_w < 3e6 && st.source_power_w > 0.0);
+        assert!(rel(st.voltage_v, EM - RM * ii) < 1e-5);
+        assert!(rel(a.input_voltage_v, ui) < 1e-5 && rel(b.input_voltage_v, ui) < 1e-5);
+        assert!(sol.balance.relative_error < 1e-6, "{:?}", sol.balance);
+    }
+}
+
+/// Power limit 2.5 MW, both directions. Feeding a 3 MW train: the converter is a
+/// 2.5 MW constant-power source, the voltage sags into the train's derating band
+/// (1000-1250 V), and the train gets 2.5 MW less R_l I^2. Taking 1.5 MW of regeneration
+/// back with a 1 MW limit: the converter sinks exactly 1 MW, the train voltage rises
+/// into curtailment, and it burns 1.5 MW - 1 MW - R_l I^2.
+#[test]
+fn converter_power_limit() {
+    for kind in BOTH {
+        let pr = params(kind);
+        let (net, nodes) = mvdc_sections(1, 2.5e6);
+        let trains = [train(nodes[0], 0, 3e6, nominal())];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        let c = &sol.converters[0];
+        assert_eq!(c.state, ConverterState::AtLimit);
+        assert!(rel(c.output_power_w, 2.5e6) < 1e-9);
+        assert!(rel(c.input_power_w, 2.5e6 / ETA) < 1e-9);
+        let t = &sol.trains[0];
+        assert_eq!(t.state, TrainState::Derated);
+        let i = c.output_current_a;
+        assert!(rel(t.delivered_power_w, 2.5e6 - RL * i * i) < 1e-6);
+
+        let (net, nodes) = mvdc_sections(1, 1e6);
+        let trains = [train(nodes[0], 0, -1.5e6, nominal())];
+        let sol = solve(&net, &trains, &pr, None).unwrap();
+        check_solution(&net, &trains, &sol, &pr);
+        let c = &sol.converters[0];
+        assert_eq!(c.state, ConverterState::AtLimit);
+        assert!(rel(c.output_power_w, -1e6) < 1e-9);
+        assert!(rel(c.input_power_w, -1e6 * ETA) < 1e-9);
+        assert_eq!(sol.trains[0].state, TrainState::Curtailed);
+        let i = c.output_current_a;
+        assert!(rel(sol.curtailed_power_w, 1.5e6 - 1e6 - RL * i * i) < 1e-6);
+        assert!(sol.balance.relative_error < 1e-6);
     }
 }

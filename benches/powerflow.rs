@@ -1,0 +1,223 @@
+//! One power-flow timestep (Jacobian assembly + Newton solve), warm-started from the
+//! previous step's solution as a simulation does, on a double-track 1500 V line.
+//!
+//! Line (domain.md section 3b): substations every 2.5 km, diode, 1650 V no load,
+//! 0.03 ohm; contact line 0.1 ohm/km per track, rails 0.015 ohm/km per track; both
+//! tracks' contact lines meet at the substation busbar and the rails are bonded there.
+//! Trains run at 10-30 m/s (track 0 up, track 1 down, wrapping at the ends), their
+//! power follows 0.5 + 3.5 sin(w t + phi) MW (between -3 and +4 MW), 1-s steps.
+//! The network of each step is prepared before timing (except in the `*_with_build`
+//! bench); node numbering is stable (train k always owns the same two nodes), so the
+//! previous solution is a valid warm start.
+//!
+//! Run: `cargo bench --bench powerflow`.
+
+use divan::Bencher;
+use railflow::powerflow::{
+    Network, PowerFlowSolution, PowerFlowSolver, SolverParameters, SubstationKind,
+    TrainElectricalLimits, TrainInjection,
+};
+
+const SUB_SPACING_KM: f64 = 2.5;
+const CONTACT_OHM_KM: f64 = 0.1;
+const RAIL_OHM_KM: f64 = 0.015;
+/// Shortest conductor modelled between two nodes at (almost) the same place.
+const MIN_SEGMENT_KM: f64 = 1e-3;
+/// Steps precomputed per scenario (the benches cycle through them).
+const STEPS: usize = 64;
+
+/// xorshift64* (deterministic scenarios).
+struct Rng(u64);
+
+impl Rng {
+    fn unit(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.unit()
+    }
+}
+
+/// A train on the line: track 0 or 1, position (km) and power (W) at one step.
+#[derive(Clone, Copy)]
+struct TrainAt {
+    track: usize,
+    x_km: f64,
+    power_w: f64,
+}
+
+/// Builds the network of one step. Nodes: substation s has busbar 2s and rail 2s + 1
+/// (node 1, the rail at the first substation, is the reference); train k has contact
+/// node 2 ns + 2k and rail node 2 ns + 2k + 1.
+fn build_step(length_km: f64, trains: &[TrainAt]) -> (Network, Vec<TrainInjection>) {
+    let ns = (length_km / SUB_SPACING_KM).round() as usize + 1;
+    let spacing = length_km / (ns - 1) as f64;
+    let mut net = Network::new(2 * ns + 2 * trains.len(), 1);
+    for s in 0..ns {
+        let kind = SubstationKind::Diode {
+            no_load_v: 1650.0,
+            internal_resistance_ohm: 0.03,
+        };
+        net.add_substation(format!("SS{s}"), 2 * s, 2 * s + 1, kind);
+    }
+    // Per track: (position, contact node, rail node) of substations and trains, in
+    // position order, joined by contact and rail segments.
+    let mut along: Vec<(f64, usize, usize)> = Vec::new();
+    for track in 0..2 {
+        along.clear();
+        along.extend((0..ns).map(|s| (s as f64 * spacing, 2 * s, 2 * s + 1)));
+        for (k, t) in trains.iter().enumerate() {
+            if t.track == track {
+                along.push((t.x_km, 2 * ns + 2 * k, 2 * ns + 2 * k + 1));
+            }
+        }
+        along.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for w in along.windows(2) {
+            let dx = (w[1].0 - w[0].0).max(MIN_SEGMENT_KM);
+            net.add_branch(w[0].1, w[1].1, CONTACT_OHM_KM * dx);
+            net.add_branch(w[0].2, w[1].2, RAIL_OHM_KM * dx);
+        }
+    }
+    let limits = TrainElectricalLimits::for_nominal(1500.0);
+    let injections = trains
+        .iter()
+        .enumerate()
+        .map(|(k, t)| TrainInjection {
+            pos_node: 2 * ns + 2 * k,
+            neg_node: 2 * ns + 2 * k + 1,
+            requested_power_w: t.power_w,
+            limits,
+        })
+        .collect();
+    (net, injections)
+}
+
+/// Train states over `steps` 1-s steps.
+fn trajectories(length_km: f64, n_trains: usize, steps: usize) -> Vec<Vec<TrainAt>> {
+    let mut g = Rng(0x5EED_0000 ^ (n_trains as u64) << 20 ^ length_km as u64);
+    let movers: Vec<(usize, f64, f64, f64, f64)> = (0..n_trains)
+        .map(|k| {
+            let track = k % 2;
+            let x0 = g.range(0.0, length_km);
+            let speed_km_s = g.range(0.010, 0.030);
+            let omega = 2.0 * std::f64::consts::PI / g.range(60.0, 200.0);
+            (track, x0, speed_km_s, omega, g.range(0.0, 6.3))
+        })
+        .collect();
+    (0..steps)
+        .map(|step| {
+            let t = step as f64;
+            movers
+                .iter()
+                .map(|&(track, x0, v, omega, phi)| {
+                    let d = if track == 0 { v * t } else { -v * t };
+                    TrainAt {
+                        track,
+                        x_km: (x0 + d).rem_euclid(length_km),
+                        power_w: 0.5e6 + 3.5e6 * (omega * t + phi).sin(),
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Prepared steps and the solution of each step (the warm start of the next).
+struct Scenario {
+    length_km: f64,
+    states: Vec<Vec<TrainAt>>,
+    steps: Vec<(Network, Vec<TrainInjection>)>,
+    solutions: Vec<PowerFlowSolution>,
+}
+
+impl Scenario {
+    fn new(length_km: f64, n_trains: usize) -> Self {
+        let states = trajectories(length_km, n_trains, STEPS);
+        let steps: Vec<_> = states.iter().map(|s| build_step(length_km, s)).collect();
+        let mut solver = PowerFlowSolver::new(SolverParameters::default());
+        let mut solutions: Vec<PowerFlowSolution> = Vec::with_capacity(STEPS);
+        for (net, trains) in &steps {
+            let warm = solutions.last().map(|s| s.node_voltages_v.as_slice());
+            solutions.push(solver.solve(net, trains, warm).expect("power flow"));
+        }
+        Self {
+            length_km,
+            states,
+            steps,
+            solutions,
+        }
+    }
+
+    /// Mean Newton iterations (accepted attempt, all attempts), collapse steps.
+    fn stats(&self) -> (f64, f64, usize) {
+        let n = self.solutions.len() as f64;
+        let it: usize = self.solutions.iter().map(|s| s.iterations).sum();
+        let tot: usize = self.solutions.iter().map(|s| s.total_iterations).sum();
+        let collapse = self.solutions.iter().filter(|s| s.voltage_collapse).count();
+        (it as f64 / n, tot as f64 / n, collapse)
+    }
+}
+
+/// Times step k (cycling over 1..STEPS) warm-started from the solution of step k - 1;
+/// the solver (workspaces, cached symbolic factorisation) is reused as in a simulation.
+fn timestep(bencher: Bencher, length_km: f64, n_trains: usize, with_build: bool) {
+    let sc = Scenario::new(length_km, n_trains);
+    let mut solver = PowerFlowSolver::new(SolverParameters::default());
+    let mut k = 0;
+    bencher.bench_local(|| {
+        k = k % (STEPS - 1) + 1;
+        let warm = Some(sc.solutions[k - 1].node_voltages_v.as_slice());
+        if with_build {
+            let (net, trains) = build_step(sc.length_km, &sc.states[k]);
+            solver.solve(&net, &trains, warm).expect("power flow")
+        } else {
+            let (net, trains) = &sc.steps[k];
+            solver.solve(net, trains, warm).expect("power flow")
+        }
+    });
+}
+
+#[divan::bench]
+fn line_20km_40_trains(bencher: Bencher) {
+    timestep(bencher, 20.0, 40, false);
+}
+
+#[divan::bench]
+fn line_20km_40_trains_with_build(bencher: Bencher) {
+    timestep(bencher, 20.0, 40, true);
+}
+
+#[divan::bench]
+fn line_100km_200_trains(bencher: Bencher) {
+    timestep(bencher, 100.0, 200, false);
+}
+
+/// Scaling with the number of trains on the 20 km line.
+#[divan::bench(args = [20, 100, 400])]
+fn scaling_20km(bencher: Bencher, n_trains: usize) {
+    timestep(bencher, 20.0, n_trains, false);
+}
+
+fn main() {
+    for (l, n) in [
+        (20.0, 20),
+        (20.0, 40),
+        (20.0, 100),
+        (20.0, 400),
+        (100.0, 200),
+    ] {
+        let sc = Scenario::new(l, n);
+        let (it, tot, collapse) = sc.stats();
+        let s = &sc.solutions[STEPS - 1];
+        eprintln!(
+            "{l} km, {n} trains: {} nodes, {:?} LU, mean Newton iterations {it:.2} \
+             (all attempts {tot:.2}), collapse steps {collapse}/{STEPS}",
+            s.node_voltages_v.len(),
+            s.linear_solver,
+        );
+    }
+    divan::main();
+}
