@@ -204,7 +204,12 @@ struct Events {
     /// Time at which the brake build-up ends, or +inf.
     build_up_end_s: f64,
     watch_brake_onset: bool,
+    /// Terms already non-negative at the substep start are not events: the mode decision
+    /// has dealt with them (a coasting train at its speed limit, say).
+    armed: [bool; N_EVENTS],
 }
+
+const N_EVENTS: usize = 8;
 
 /// The motion of one train over one run; advance it with [`TrainMotion::advance`].
 #[derive(Debug, Clone)]
@@ -315,18 +320,23 @@ impl<'a> TrainMotion<'a> {
         self.targets.len() - 1
     }
 
-    /// How far beyond the point where the train could stop the authority lies (m).
-    fn authority_slack_m(&self) -> f64 {
+    /// Distance to stand still from here with a service brake application started now,
+    /// build-up included (m): the braking distance the separation rules are about.
+    pub fn stopping_distance_m(&self) -> f64 {
         let (s, v) = (self.y[0], self.y[1]);
         let p = self.params;
-        let d = braking_distance_m(
+        braking_distance_m(
             v,
             0.0,
             self.natural_decel_ms2(s, v),
             p.service_deceleration_ms2,
             p.brake_build_up_s,
-        );
-        self.targets[self.authority_index()].pos_m - s - d
+        )
+    }
+
+    /// How far beyond the point where the train could stop the authority lies (m).
+    fn authority_slack_m(&self) -> f64 {
+        self.targets[self.authority_index()].pos_m - self.y[0] - self.stopping_distance_m()
     }
 
     /// True when the train stands short of its stop with too little effort to move.
@@ -599,7 +609,7 @@ impl<'a> TrainMotion<'a> {
             Control::BrakeTo { .. } => (none, brake_target_ms, f64::INFINITY, false),
             Control::Stopped => (none, none, f64::INFINITY, false),
         };
-        Events {
+        let mut events = Events {
             next_breakpoint_m,
             coast_from_m,
             kink_above_ms,
@@ -608,28 +618,41 @@ impl<'a> TrainMotion<'a> {
             fall_to_ms,
             build_up_end_s,
             watch_brake_onset,
-        }
+            armed: [true; N_EVENTS],
+        };
+        let now = self.event_terms(&events, self.time_s, &self.y);
+        events.armed = now.map(|g| g < 0.0);
+        events
     }
 
     /// The largest event function at (t, y): the first time it turns non-negative is the
     /// first event in the substep.
     fn event_value(&self, e: &Events, t: f64, y: &State) -> f64 {
+        let terms = self.event_terms(e, t, y);
+        (0..N_EVENTS)
+            .filter(|&i| e.armed[i])
+            .map(|i| terms[i])
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Each event function at (t, y); an event fires when its term turns non-negative.
+    fn event_terms(&self, e: &Events, t: f64, y: &State) -> [f64; N_EVENTS] {
         let (s, v) = (y[0], y[1]);
-        let mut g = (s - e.next_breakpoint_m)
-            .max(s - e.coast_from_m)
-            .max(v - e.kink_above_ms)
-            .max(e.kink_below_ms - v)
-            .max(t - e.build_up_end_s);
-        if e.rise_to_ms.is_finite() {
-            g = g.max(v - e.rise_to_ms);
-        }
-        if e.fall_to_ms.is_finite() {
-            g = g.max(e.fall_to_ms - v);
-        }
-        if e.watch_brake_onset {
-            g = g.max(self.brake_onset(s, v).0);
-        }
-        g
+        let onset = if e.watch_brake_onset {
+            self.brake_onset(s, v).0
+        } else {
+            f64::NEG_INFINITY
+        };
+        [
+            s - e.next_breakpoint_m,
+            s - e.coast_from_m,
+            v - e.kink_above_ms,
+            e.kink_below_ms - v,
+            t - e.build_up_end_s,
+            v - e.rise_to_ms,
+            e.fall_to_ms - v,
+            onset,
+        ]
     }
 
     /// Time into the substep of the first event, within `EVENT_TIME_TOL_S`, on the side

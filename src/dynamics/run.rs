@@ -193,10 +193,20 @@ fn latest_coast_point(
     let time_with = |c: Option<f64>| -> Result<f64, RunError> {
         Ok(run_with_plan(params, track, spec, c, false)?.running_time_s)
     };
-    if time_with(None)? >= target_s {
+    let flat_out = run_with_plan(params, track, spec, None, true)?;
+    if flat_out.running_time_s >= target_s {
         return Ok(None);
     }
-    let (mut early, mut late) = (spec.start_m, spec.stop_m);
+    // Coasting below the remotor speed would re-apply traction at once: the earliest
+    // useful coasting point is where flat-out driving passes that speed.
+    let Some(first) = flat_out
+        .samples
+        .iter()
+        .find(|s| s.speed_ms > spec.remotor_below_ms)
+    else {
+        return Ok(None);
+    };
+    let (mut early, mut late) = (first.pos_m, spec.stop_m);
     if time_with(Some(early))? <= target_s {
         return Ok(Some(early));
     }
@@ -484,5 +494,24 @@ mod tests {
             matches!(err, RunError::Stalled { pos_m, .. } if pos_m > 600.0 && pos_m < 1400.0),
             "{err}"
         );
+    }
+
+    /// Regression: a train coasting at exactly its speed limit made the "reach the limit"
+    /// event fire at zero length forever when the next breakpoint came; the clock stood
+    /// still and the run never arrived.
+    #[test]
+    fn coasting_at_the_speed_limit_into_a_gradient_keeps_time_moving() {
+        let profile: TrackProfile = serde_json::from_str(
+            r#"{"name": "t", "end_m": 3000, "line_speed_kmh": 60,
+                "gradients": [{"from_m": 1500, "to_m": 2000, "per_mille": 35}]}"#,
+        )
+        .unwrap();
+        let mut spec = RunSpec::new(100.0, 2600.0);
+        // Coasting starts at the limit just before the gradient's breakpoint.
+        spec.coast = CoastPolicy::FromChainage(1495.0);
+        spec.max_duration_s = 900.0;
+        let r = simulate_run(&emu(), &TrackLookup::new(&profile), &spec).unwrap();
+        assert!(r.stop_error_m.abs() < 0.5);
+        assert!(r.running_time_s < 400.0, "{}", r.running_time_s);
     }
 }
