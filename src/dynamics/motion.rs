@@ -456,9 +456,13 @@ impl<'a> TrainMotion<'a> {
         worst
     }
 
-    /// Deceleration that brings the train exactly to the most demanding target ahead.
+    /// Deceleration that brings the train exactly to the most demanding target ahead; the
+    /// service rate for a train that has overrun its stop.
     fn required_decel_ms2(&self) -> f64 {
         let (s, v) = (self.y[0], self.y[1]);
+        if s > self.plan.stop_m {
+            return self.params.service_deceleration_ms2;
+        }
         self.targets
             .iter()
             .filter(|t| t.pos_m > s && v > t.speed_ms)
@@ -483,12 +487,16 @@ impl<'a> TrainMotion<'a> {
                 self.mode = Mode::Accelerate;
             }
         }
-        if let Some((_, target)) = self.braking
+        if let Some((started_s, target)) = self.braking
             && target == self.authority_index()
             && self.authority_slack_m() >= AUTHORITY_RELEASE_M
         {
-            // The line ahead has cleared: release the brake.
-            self.braking = None;
+            // The line ahead has cleared: release the brake, unless another target (the
+            // stop, a lower limit) needs it now; then keep braking, for that one.
+            self.braking = match self.brake_onset(s, v) {
+                (g, Some(other)) if g >= 0.0 && other != target => Some((started_s, other)),
+                _ => None,
+            };
         }
         if let Some((started_s, target)) = self.braking {
             let target_speed_ms = self.targets[target].speed_ms;
@@ -884,5 +892,35 @@ mod tests {
         m.advance(10.0);
         assert_eq!(m.mode(), Mode::Waiting);
         assert!((m.energy().pantograph_drawn_j - 150e3 * 10.0).abs() < 1e-6);
+    }
+
+    /// Regression: lifting the authority while the train was braking for it, already
+    /// inside the braking curve of its stop, released the brake and restarted the
+    /// build-up too late: the train overran the platform and never stopped.
+    #[test]
+    fn lifting_the_authority_near_the_stop_keeps_braking_for_the_stop() {
+        let (p, t) = seed_emu_on_level_track();
+        let plan = DrivingPlan {
+            stop_m: 3750.0,
+            coast_from_m: None,
+            remotor_below_ms: 8.0,
+        };
+        let mut m = TrainMotion::new(&p, &t, 250.0, 0.0, plan);
+        m.set_authority_m(Some(3690.0));
+        while !(m.is_held_by_authority() && m.pos_m() > 3500.0) {
+            m.advance(1.0);
+            assert!(m.time_s() < 400.0);
+        }
+        m.set_authority_m(None);
+        for _ in 0..300 {
+            m.advance(1.0);
+        }
+        assert!(
+            m.stopped_at_s().is_some(),
+            "at {} m, {:?}",
+            m.pos_m(),
+            m.mode()
+        );
+        assert!((m.pos_m() - 3750.0).abs() < 0.5, "stopped at {}", m.pos_m());
     }
 }

@@ -2,4 +2,4 @@
 //! (later) the multi-train simulation.
 
 pub mod graph;
-// pub mod sim;
+pub mod sim;
