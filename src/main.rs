@@ -24,6 +24,15 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a study: a timetable with all its trains over a network.
+    Run {
+        /// Study file (default: the bundled reference study).
+        #[arg(default_value = "studies/metro_day.json")]
+        study: PathBuf,
+        /// Results folder (default: results/<study file name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Run one train from one stop to another over a track profile.
     Train(TrainArgs),
     /// Validate input files without running anything; reports every problem found.
@@ -77,6 +86,7 @@ struct TrainArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
+        Command::Run { study, out } => run_study(&study, out),
         Command::Train(args) => run_train(args),
         Command::Check { files } => check(&files),
         Command::Schema { out } => schema(&out),
@@ -120,6 +130,51 @@ fn run_train(args: TrainArgs) -> Result<(), String> {
     let written = train::write_train_outputs(&report, &args.out).map_err(report_error)?;
     print!("{}", train::format_summary(&report.summary));
     println!("  {:<28} {}", "written", args.out.display());
+    for path in written {
+        println!(
+            "    {}",
+            path.file_name().unwrap_or_default().to_string_lossy()
+        );
+    }
+    Ok(())
+}
+
+fn run_study(path: &Path, out: Option<PathBuf>) -> Result<(), String> {
+    use railflow::study::run::{self as study_run, StudyError};
+    use std::io::IsTerminal;
+    let out = out.unwrap_or_else(|| {
+        let stem = path.file_stem().unwrap_or_default();
+        PathBuf::from("results").join(stem)
+    });
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} simulated {pos}/{len} steps [{bar:40}] {per_sec} ETA {eta}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar
+    });
+    let mut progress = |step: u64, steps: u64| {
+        if let Some(bar) = &bar
+            && (step % 300 == 0 || step == steps)
+        {
+            bar.set_length(steps);
+            bar.set_position(step);
+        }
+    };
+    let run = study_run::run_study(path, &mut progress).map_err(|e| match e {
+        StudyError::Input(e) => input::render(&e),
+        other => format!("error: {other}"),
+    })?;
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let written = study_run::write_study_outputs(&run, &out).map_err(report_error)?;
+    print!("{}", study_run::format_study_summary(&run.summary));
+    println!("  {:<28} {}", "written", out.display());
     for path in written {
         println!(
             "    {}",

@@ -34,6 +34,38 @@ pub struct Study {
     pub step_s: f64,
     #[serde(default)]
     pub outputs: Outputs,
+    /// How trains are kept apart (default: moving block with a 50 m margin).
+    #[serde(default)]
+    pub separation: SeparationRule,
+    /// Extra dwell forced on given services, to study how delays propagate.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub delays: Vec<DelayInjection>,
+}
+
+/// A separation rule: `{"moving_block": {"margin_m": 50}}` or
+/// `{"fixed_block": {"block_length_m": 800, "aspects": 3}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum SeparationRule {
+    /// The follower keeps its braking distance plus `margin_m` behind the train ahead.
+    MovingBlock { margin_m: f64 },
+    /// Signals every `block_length_m` along each track; `aspects` 2 or 3.
+    FixedBlock { block_length_m: f64, aspects: u8 },
+}
+
+impl Default for SeparationRule {
+    fn default() -> Self {
+        SeparationRule::MovingBlock { margin_m: 50.0 }
+    }
+}
+
+/// `extra_dwell_s` more dwell for service `service` (e.g. "UP-28") at `station`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DelayInjection {
+    pub service: String,
+    pub station: String,
+    pub extra_dwell_s: f64,
 }
 
 fn default_step_s() -> f64 {
@@ -127,6 +159,27 @@ impl Validate for Study {
                 format!("must be at most {MAX_STEP_S} s"),
             );
         }
+        p.field("separation", |p| match self.separation {
+            SeparationRule::MovingBlock { margin_m } => {
+                p.field("moving_block", |p| p.non_negative("margin_m", margin_m));
+            }
+            SeparationRule::FixedBlock {
+                block_length_m,
+                aspects,
+            } => p.field("fixed_block", |p| {
+                p.positive("block_length_m", block_length_m);
+                p.check(
+                    (2..=4).contains(&aspects),
+                    "aspects",
+                    format!("must be 2, 3 or 4 aspects, found {aspects}"),
+                );
+            }),
+        });
+        p.field("delays", |p| {
+            for (i, d) in self.delays.iter().enumerate() {
+                p.index(i, |p| p.non_negative("extra_dwell_s", d.extra_dwell_s));
+            }
+        });
         if let Some(dt) = self.outputs.trajectory_interval_s {
             p.field("outputs", |p| {
                 if self.step_s > 0.0 && !(dt >= self.step_s && dt.is_finite()) {

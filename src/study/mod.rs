@@ -1,3 +1,4 @@
 //! Jobs that tie inputs, simulation and outputs together.
 
+pub mod run;
 pub mod train;

@@ -1,0 +1,332 @@
+//! `railflow run STUDY`: a timetable over a network with all its trains, and the
+//! punctuality, conflict and train-graph outputs.
+
+use crate::dynamics::TrainParams;
+use crate::input::InputError;
+use crate::model::{SeparationRule, Study};
+use crate::report::{self, Chart, ReportError, Series};
+use crate::traffic::graph::{LoadedStudy, NetworkGraph, RouteError};
+use crate::traffic::sim::{
+    InjectedDelay, Separation, TrafficError, TrafficResult, TrafficSettings,
+    simulate_traffic_with_progress,
+};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+const J_PER_KWH: f64 = 3.6e6;
+/// A service is punctual when it reaches its terminus less than this late (s).
+pub const PUNCTUALITY_THRESHOLD_S: f64 = 60.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error("network: {0}")]
+    Network(#[from] RouteError),
+    #[error(transparent)]
+    Traffic(#[from] TrafficError),
+    #[error(transparent)]
+    Report(#[from] ReportError),
+}
+
+/// The headline figures of a study run; units in the names.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StudySummary {
+    pub study: String,
+    pub window_start_s: f64,
+    pub window_end_s: f64,
+    pub step_s: f64,
+    pub services_scheduled: usize,
+    pub services_run: usize,
+    pub services_completed: usize,
+    pub train_sets_needed: usize,
+    /// Share of completed services less than 60 s late at their terminus.
+    pub punctual_share: f64,
+    pub mean_terminal_delay_s: f64,
+    pub max_terminal_delay_s: f64,
+    pub conflicts: usize,
+    pub total_held_time_s: f64,
+    pub train_km: f64,
+    pub traction_energy_wheel_kwh: f64,
+    pub pantograph_drawn_energy_kwh: f64,
+    pub pantograph_regenerated_energy_kwh: f64,
+}
+
+pub struct StudyRun {
+    pub study: LoadedStudy,
+    pub result: TrafficResult,
+    pub summary: StudySummary,
+}
+
+/// The simulation settings a study file asks for.
+pub fn traffic_settings(study: &Study) -> TrafficSettings {
+    TrafficSettings {
+        start_s: study.start.seconds(),
+        end_s: study.end.seconds(),
+        step_s: study.step_s,
+        separation: match study.separation {
+            SeparationRule::MovingBlock { margin_m } => Separation::MovingBlock { margin_m },
+            SeparationRule::FixedBlock {
+                block_length_m,
+                aspects,
+            } => Separation::FixedBlock {
+                block_length_m,
+                aspects,
+            },
+        },
+        trajectory_interval_s: study.outputs.trajectory_interval_s,
+        delays: study
+            .delays
+            .iter()
+            .map(|d| InjectedDelay {
+                service: d.service.clone(),
+                station: d.station.clone(),
+                extra_dwell_s: d.extra_dwell_s,
+            })
+            .collect(),
+        ..TrafficSettings::default()
+    }
+}
+
+/// Loads and runs the study at `path`; `progress(step, steps)` is called every step.
+pub fn run_study(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<StudyRun, StudyError> {
+    let study = LoadedStudy::load(path)?;
+    let graph = NetworkGraph::new(&study.network)?;
+    let stock: Vec<(String, TrainParams)> = study
+        .rolling_stock
+        .iter()
+        .map(|(id, s)| (id.clone(), TrainParams::from_stock(s)))
+        .collect();
+    let settings = traffic_settings(&study.study);
+    let result =
+        simulate_traffic_with_progress(&graph, &study.timetable, &stock, &settings, progress)?;
+    let summary = summarise(&study.study, &settings, &result);
+    Ok(StudyRun {
+        study,
+        result,
+        summary,
+    })
+}
+
+fn summarise(study: &Study, settings: &TrafficSettings, r: &TrafficResult) -> StudySummary {
+    let run: Vec<_> = r
+        .services
+        .iter()
+        .filter(|s| s.stops[0].departure_s.is_some())
+        .collect();
+    let completed: Vec<_> = run.iter().filter(|s| s.completed).collect();
+    let delays: Vec<f64> = completed
+        .iter()
+        .filter_map(|s| s.final_delay_s())
+        .map(|d| d.max(0.0))
+        .collect();
+    let n = delays.len().max(1) as f64;
+    let energy = |f: fn(&crate::dynamics::EnergyTotals) -> f64| {
+        r.services.iter().map(|s| f(&s.energy)).sum::<f64>() / J_PER_KWH
+    };
+    StudySummary {
+        study: study.name.clone(),
+        window_start_s: settings.start_s,
+        window_end_s: settings.end_s,
+        step_s: settings.step_s,
+        services_scheduled: r.services.len(),
+        services_run: run.len(),
+        services_completed: completed.len(),
+        train_sets_needed: r.train_sets_needed,
+        punctual_share: delays
+            .iter()
+            .filter(|d| **d < PUNCTUALITY_THRESHOLD_S)
+            .count() as f64
+            / n,
+        mean_terminal_delay_s: delays.iter().sum::<f64>() / n,
+        max_terminal_delay_s: delays.iter().copied().fold(0.0, f64::max),
+        conflicts: r.conflicts.len(),
+        total_held_time_s: r.conflicts.iter().map(|c| c.duration_s()).sum(),
+        train_km: r.services.iter().map(|s| s.distance_m).sum::<f64>() / 1e3,
+        traction_energy_wheel_kwh: energy(|e| e.traction_wheel_j),
+        pantograph_drawn_energy_kwh: energy(|e| e.pantograph_drawn_j),
+        pantograph_regenerated_energy_kwh: energy(|e| e.pantograph_returned_j),
+    }
+}
+
+/// `HH:MM:SS` of seconds after midnight (hours may pass 24).
+pub fn clock(t_s: f64) -> String {
+    let t = t_s.round() as i64;
+    format!("{:02}:{:02}:{:02}", t / 3600, t / 60 % 60, t % 60)
+}
+
+#[derive(Serialize)]
+struct ServiceStopRow<'a> {
+    service: &'a str,
+    pattern: &'a str,
+    train_set: usize,
+    station: &'a str,
+    scheduled_arrival: Option<String>,
+    arrival: Option<String>,
+    arrival_delay_s: Option<f64>,
+    scheduled_departure: Option<String>,
+    departure: Option<String>,
+    departure_delay_s: Option<f64>,
+    stop_error_m: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct ConflictRow<'a> {
+    service: &'a str,
+    blocked_by: &'a str,
+    start: String,
+    end: String,
+    duration_s: f64,
+    track: &'a str,
+    chainage_m: f64,
+}
+
+#[derive(Serialize)]
+struct TrajectoryRow<'a> {
+    time: String,
+    time_s: f64,
+    service: &'a str,
+    track: &'a str,
+    chainage_m: f64,
+    speed_kmh: f64,
+    mode: &'a str,
+    electrical_power_kw: f64,
+}
+
+/// Writes `summary.json`, `services.csv`, `conflicts.csv`, `trajectory.csv` (when the
+/// study asks for one) and `train_graph.svg` into `dir`; returns the paths.
+pub fn write_study_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    let r = &run.result;
+    let mut written = Vec::new();
+    let mut out = |name: &str| {
+        let p = dir.join(name);
+        written.push(p.clone());
+        p
+    };
+    report::write_json_atomic(&out("summary.json"), &run.summary)?;
+    let rows = r.services.iter().flat_map(|s| {
+        s.stops.iter().map(move |st| ServiceStopRow {
+            service: &s.id,
+            pattern: &s.pattern,
+            train_set: s.train_set,
+            station: &st.station,
+            scheduled_arrival: st.scheduled_arrival_s.map(clock),
+            arrival: st.arrival_s.map(clock),
+            arrival_delay_s: st.arrival_delay_s(),
+            scheduled_departure: st.scheduled_departure_s.map(clock),
+            departure: st.departure_s.map(clock),
+            departure_delay_s: st.departure_delay_s(),
+            stop_error_m: st.stop_error_m,
+        })
+    });
+    report::write_csv_atomic(&out("services.csv"), rows)?;
+    let conflicts = r.conflicts.iter().map(|c| ConflictRow {
+        service: &c.service,
+        blocked_by: &c.blocked_by,
+        start: clock(c.start_s),
+        end: clock(c.end_s),
+        duration_s: c.duration_s(),
+        track: &c.track,
+        chainage_m: c.chainage_m,
+    });
+    report::write_csv_atomic(&out("conflicts.csv"), conflicts)?;
+    if !r.trajectory.is_empty() {
+        let rows = r.trajectory.iter().map(|t| TrajectoryRow {
+            time: clock(t.time_s),
+            time_s: t.time_s,
+            service: &t.service,
+            track: &t.track,
+            chainage_m: t.chainage_m,
+            speed_kmh: t.speed_ms * 3.6,
+            mode: t.mode,
+            electrical_power_kw: t.electrical_power_w / 1e3,
+        });
+        report::write_csv_atomic(&out("trajectory.csv"), rows)?;
+        report::write_svg_atomic(&out("train_graph.svg"), &train_graph(run))?;
+    }
+    Ok(written)
+}
+
+/// Time-distance graph: one series per pattern, each service a line of its own (NaN
+/// points separate services).
+fn train_graph(run: &StudyRun) -> Chart {
+    let mut chart = Chart::new(
+        format!("Train graph: {}", run.summary.study),
+        "time (h)",
+        "line chainage (km)",
+    );
+    for pattern in &run.study.timetable.patterns {
+        let mut samples: Vec<_> = run
+            .result
+            .trajectory
+            .iter()
+            .filter(|t| {
+                t.service
+                    .rsplit_once('-')
+                    .is_some_and(|(p, _)| p == pattern.id)
+            })
+            .collect();
+        // Samples come in time order; a stable sort groups them by service.
+        samples.sort_by(|a, b| a.service.cmp(&b.service));
+        let mut points = Vec::new();
+        let mut last: Option<&str> = None;
+        for t in samples {
+            if last.is_some_and(|l| l != t.service) {
+                points.push((f64::NAN, f64::NAN));
+            }
+            last = Some(&t.service);
+            points.push((t.time_s / 3600.0, t.chainage_m / 1e3));
+        }
+        chart = chart.with_series(Series::line(pattern.id.clone(), points));
+    }
+    chart
+}
+
+/// The summary as a compact table for the terminal.
+pub fn format_study_summary(s: &StudySummary) -> String {
+    let mut out = String::new();
+    let mut line = |k: &str, v: String| out.push_str(&format!("  {k:<28} {v}\n"));
+    line("study", s.study.clone());
+    line(
+        "window",
+        format!(
+            "{} - {} at {} s steps",
+            clock(s.window_start_s),
+            clock(s.window_end_s),
+            s.step_s
+        ),
+    );
+    line(
+        "services",
+        format!(
+            "{} scheduled, {} run, {} completed",
+            s.services_scheduled, s.services_run, s.services_completed
+        ),
+    );
+    line("train sets needed", s.train_sets_needed.to_string());
+    line(
+        "punctuality",
+        format!(
+            "{:.1} % under 60 s late; mean delay {:.1} s, max {:.1} s",
+            s.punctual_share * 100.0,
+            s.mean_terminal_delay_s,
+            s.max_terminal_delay_s
+        ),
+    );
+    line(
+        "conflicts",
+        format!(
+            "{} holds, {:.0} s held in all",
+            s.conflicts, s.total_held_time_s
+        ),
+    );
+    line("train-km", format!("{:.1}", s.train_km));
+    line(
+        "energy",
+        format!(
+            "{:.0} kWh drawn, {:.0} kWh regenerated at the pantographs",
+            s.pantograph_drawn_energy_kwh, s.pantograph_regenerated_energy_kwh
+        ),
+    );
+    out
+}
