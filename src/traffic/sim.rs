@@ -1019,4 +1019,55 @@ mod tests {
         let length = TrainParams::from_stock(&study.rolling_stock["emu8"]).length_m;
         assert!(assert_separated(&r, 50.0, length) > 1000);
     }
+
+    /// Fixed block, 600 m blocks, 3 aspects: with the same delay, a follower's front never
+    /// enters the block that holds the rear of the train ahead (UP runs in increasing
+    /// line chainage with route chainage equal to line chainage).
+    #[test]
+    fn fixed_block_keeps_an_empty_block_boundary_between_trains() {
+        let study = metro_study();
+        let delays = vec![InjectedDelay {
+            service: "UP-28".into(),
+            station: "UNI".into(),
+            extra_dwell_s: 240.0,
+        }];
+        let separation = Separation::FixedBlock {
+            block_length_m: 600.0,
+            aspects: 3,
+        };
+        let settings = peak(delays, separation);
+        let r = run(&study, &settings);
+        assert!(
+            r.conflicts
+                .iter()
+                .any(|c| c.service == "UP-29" && c.blocked_by == "UP-28")
+        );
+        let length = TrainParams::from_stock(&study.rolling_stock["emu8"]).length_m;
+        let mut by_time: HashMap<u64, Vec<&TrajectorySample>> = HashMap::new();
+        for s in r.trajectory.iter().filter(|s| s.service.starts_with("UP-")) {
+            by_time.entry(s.time_s as u64).or_default().push(s);
+        }
+        let mut pairs = 0;
+        for samples in by_time.values_mut() {
+            samples.sort_by(|a, b| a.route_m.total_cmp(&b.route_m));
+            for w in samples.windows(2) {
+                let head_block = (w[0].route_m / 600.0).floor();
+                let rear_block = ((w[1].route_m - length) / 600.0).floor();
+                assert!(
+                    head_block < rear_block,
+                    "{} at {} m shares a block with the rear of {} at {} m (t = {})",
+                    w[0].service,
+                    w[0].route_m,
+                    w[1].service,
+                    w[1].route_m - length,
+                    w[0].time_s
+                );
+                pairs += 1;
+            }
+        }
+        assert!(pairs > 1000);
+        for s in &r.services {
+            assert_stops_on_the_mark(s);
+        }
+    }
 }
