@@ -248,10 +248,30 @@ struct TrainRun<'a> {
     stops: Vec<StopTimes>,
     energy: EnergyTotals,
     distance_m: f64,
-    /// Open hold: start time, blocker, where.
-    hold: Option<(f64, usize, String, f64)>,
+    hold: Option<OpenHold>,
     /// End of the current movement authority (route m) and the train that sets it.
     authority: Option<(f64, usize)>,
+}
+
+/// A hold being recorded: since when, by which train, where the held train's front was.
+struct OpenHold {
+    start_s: f64,
+    blocker: usize,
+    track: String,
+    chainage_m: f64,
+}
+
+impl OpenHold {
+    fn close(self, service: usize, services: &[crate::model::Service], end_s: f64) -> Conflict {
+        Conflict {
+            service: services[service].id.clone(),
+            blocked_by: services[self.blocker].id.clone(),
+            start_s: self.start_s,
+            end_s,
+            track: self.track,
+            chainage_m: self.chainage_m,
+        }
+    }
 }
 
 /// A part of a train's body on one track: chainage interval (lo, hi) and train index.
@@ -422,15 +442,8 @@ pub fn simulate_traffic_with_progress(
                 tr.distance_m += motion.pos_m() - start_m;
                 tr.stops[stop].arrival_s = Some(arrival_s);
                 tr.stops[stop].stop_error_m = Some(motion.pos_m() - plan.route.stops[stop].route_m);
-                if let Some((start_s, blocker, track, chainage_m)) = tr.hold.take() {
-                    conflicts.push(Conflict {
-                        service: services[tr.service].id.clone(),
-                        blocked_by: services[blocker].id.clone(),
-                        start_s,
-                        end_s: arrival_s,
-                        track,
-                        chainage_m,
-                    });
+                if let Some(hold) = tr.hold.take() {
+                    conflicts.push(hold.close(tr.service, &services, arrival_s));
                 }
                 tr.phase = if stop + 1 == plan.route.stops.len() {
                     Phase::Done
@@ -448,15 +461,8 @@ pub fn simulate_traffic_with_progress(
     }
     // Close holds still open at the end of the window.
     for tr in &mut trains {
-        if let Some((start_s, blocker, track, chainage_m)) = tr.hold.take() {
-            conflicts.push(Conflict {
-                service: services[tr.service].id.clone(),
-                blocked_by: services[blocker].id.clone(),
-                start_s,
-                end_s: settings.end_s,
-                track,
-                chainage_m,
-            });
+        if let Some(hold) = tr.hold.take() {
+            conflicts.push(hold.close(tr.service, &services, settings.end_s));
         }
         if let Phase::Running { leg, motion, .. } = &tr.phase {
             tr.energy = add_energy(tr.energy, motion.energy());
@@ -504,7 +510,7 @@ pub fn simulate_traffic_with_progress(
 /// Opens a hold record when the train starts being held, closes it when released.
 #[allow(clippy::too_many_arguments)]
 fn track_hold(
-    hold: &mut Option<(f64, usize, String, f64)>,
+    hold: &mut Option<OpenHold>,
     motion: &TrainMotion,
     authority: Option<(f64, usize)>,
     t: f64,
@@ -518,18 +524,16 @@ fn track_hold(
         (false, true, Some(b)) => {
             let at = plan.route.locate(motion.pos_m());
             let seg = &plan.route.segments[plan.route.segment_at(motion.pos_m())];
-            *hold = Some((t, b, seg.track_id.clone(), at.chainage_m));
+            *hold = Some(OpenHold {
+                start_s: t,
+                blocker: b,
+                track: seg.track_id.clone(),
+                chainage_m: at.chainage_m,
+            });
         }
         (true, false, _) => {
-            let (start_s, b, track, chainage_m) = hold.take().expect("open hold");
-            conflicts.push(Conflict {
-                service: services[service].id.clone(),
-                blocked_by: services[b].id.clone(),
-                start_s,
-                end_s: t,
-                track,
-                chainage_m,
-            });
+            let open = hold.take().expect("open hold");
+            conflicts.push(open.close(service, services, t));
         }
         _ => {}
     }
