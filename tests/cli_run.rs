@@ -123,3 +123,20 @@ fn a_bad_study_reference_is_reported_in_its_file() {
     );
     assert!(!dir.path().join("o").exists(), "a failed run wrote results");
 }
+
+#[test]
+fn a_failed_run_leaves_earlier_results_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = railflow(&["run", "studies/tram_branch.json", "--out", path_str(&out)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = std::fs::read(out.join("summary.json")).unwrap();
+    let bad = metro_variant(
+        dir.path(),
+        r#""delays": [{"service": "NOPE-1", "station": "UNI", "extra_dwell_s": 10}]"#,
+    );
+    let o = railflow(&["run", path_str(&bad), "--out", path_str(&out)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("NOPE-1"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), before);
+}
