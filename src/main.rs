@@ -32,6 +32,9 @@ enum Command {
         /// Results folder (default: results/<study file name>/).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Print where the time went (loading, traffic, metrics, output).
+        #[arg(long)]
+        timings: bool,
     },
     /// Run one train from one stop to another over a track profile.
     Train(TrainArgs),
@@ -86,7 +89,11 @@ struct TrainArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
-        Command::Run { study, out } => run_study(&study, out),
+        Command::Run {
+            study,
+            out,
+            timings,
+        } => run_study(&study, out, timings),
         Command::Train(args) => run_train(args),
         Command::Check { files } => check(&files),
         Command::Schema { out } => schema(&out),
@@ -139,7 +146,7 @@ fn run_train(args: TrainArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn run_study(path: &Path, out: Option<PathBuf>) -> Result<(), String> {
+fn run_study(path: &Path, out: Option<PathBuf>, timings: bool) -> Result<(), String> {
     use railflow::study::run::{self as study_run, StudyError};
     use std::io::IsTerminal;
     let out = out.unwrap_or_else(|| {
@@ -172,8 +179,17 @@ fn run_study(path: &Path, out: Option<PathBuf>) -> Result<(), String> {
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
+    let output_clock = std::time::Instant::now();
     let written = study_run::write_study_outputs(&run, &out).map_err(report_error)?;
+    let output_s = output_clock.elapsed().as_secs_f64();
     print!("{}", study_run::format_study_summary(&run.summary));
+    if timings {
+        let t = run.timings;
+        println!(
+            "  {:<28} load {:.3} s, traffic {:.3} s, metrics {:.3} s, output {:.3} s (power flow: not yet coupled)",
+            "timings", t.load_s, t.traffic_s, t.metrics_s, output_s
+        );
+    }
     println!("  {:<28} {}", "written", out.display());
     for path in written {
         println!(

@@ -28,9 +28,10 @@ fn metro_variant(dir: &Path, extra: &str) -> std::path::PathBuf {
 #[test]
 fn the_reference_day_keeps_its_timetable() {
     let dir = tempfile::tempdir().unwrap();
-    let o = railflow(&["run", "--out", path_str(dir.path())]);
+    let o = railflow(&["run", "--timings", "--out", path_str(dir.path())]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("train sets needed"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("traffic") && stdout(&o).contains("output"));
     let s = summary(dir.path());
     assert_eq!(s["services_completed"], s["services_scheduled"]);
     assert!(s["services_scheduled"].as_u64().unwrap() > 500);

@@ -56,6 +56,16 @@ pub struct StudyRun {
     pub study: LoadedStudy,
     pub result: TrafficResult,
     pub summary: StudySummary,
+    pub timings: Timings,
+}
+
+/// Wall-clock time of each phase of a run (s).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Timings {
+    pub load_s: f64,
+    /// Route preparation and the time loop of all trains.
+    pub traffic_s: f64,
+    pub metrics_s: f64,
 }
 
 /// The simulation settings a study file asks for.
@@ -90,8 +100,10 @@ pub fn traffic_settings(study: &Study) -> TrafficSettings {
 
 /// Loads and runs the study at `path`; `progress(step, steps)` is called every step.
 pub fn run_study(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<StudyRun, StudyError> {
+    let clock = std::time::Instant::now();
     let study = LoadedStudy::load(path)?;
     let graph = NetworkGraph::new(&study.network)?;
+    let load_s = clock.elapsed().as_secs_f64();
     let stock: Vec<(String, TrainParams)> = study
         .rolling_stock
         .iter()
@@ -100,11 +112,18 @@ pub fn run_study(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<Stud
     let settings = traffic_settings(&study.study);
     let result =
         simulate_traffic_with_progress(&graph, &study.timetable, &stock, &settings, progress)?;
+    let traffic_s = clock.elapsed().as_secs_f64() - load_s;
     let summary = summarise(&study.study, &settings, &result);
+    let metrics_s = clock.elapsed().as_secs_f64() - load_s - traffic_s;
     Ok(StudyRun {
         study,
         result,
         summary,
+        timings: Timings {
+            load_s,
+            traffic_s,
+            metrics_s,
+        },
     })
 }
 
