@@ -290,7 +290,13 @@ pub fn format_summary(s: &TrainSummary) -> String {
         line("coasting from", format!("{c:.1} m"));
     }
     line("distance", format!("{:.1} m", s.distance_m));
-    line("stop error", format!("{:.3} m", s.stop_error_m));
+    // Below the printed precision the sign of a stop error means nothing.
+    let stop_error_m = if s.stop_error_m.abs() < 5e-4 {
+        0.0
+    } else {
+        s.stop_error_m
+    };
+    line("stop error", format!("{stop_error_m:.3} m"));
     line("top speed", format!("{:.1} km/h", s.top_speed_kmh));
     line(
         "traction energy",
