@@ -160,7 +160,7 @@ fn summarise(study: &Study, settings: &TrafficSettings, r: &TrafficResult) -> St
         mean_terminal_delay_s: delays.iter().sum::<f64>() / n,
         max_terminal_delay_s: delays.iter().copied().fold(0.0, f64::max),
         conflicts: r.conflicts.len(),
-        total_held_time_s: r.conflicts.iter().map(|c| c.duration_s()).sum(),
+        total_held_time_s: r.conflicts.iter().fold(0.0, |sum, c| sum + c.duration_s()),
         train_km: r.services.iter().map(|s| s.distance_m).sum::<f64>() / 1e3,
         traction_energy_wheel_kwh: energy(|e| e.traction_wheel_j),
         pantograph_drawn_energy_kwh: energy(|e| e.pantograph_drawn_j),
