@@ -12,5 +12,7 @@ pub mod input;
 pub mod model;
 pub mod powerflow;
 pub mod report;
+pub mod sim;
 pub mod study;
+pub mod supply;
 pub mod traffic;

@@ -44,6 +44,16 @@ enum Command {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
+    /// Solve one power flow: trains at given positions with given powers.
+    Snapshot {
+        /// Network file with electrical data.
+        network: PathBuf,
+        /// Snapshot file: trains (track, chainage, power) and outages.
+        trains: PathBuf,
+        /// Write the full result (every node voltage) as JSON here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Write the JSON Schema of every input kind.
     Schema {
         /// Folder for the `<kind>.schema.json` files.
@@ -96,6 +106,11 @@ fn main() -> ExitCode {
         } => run_study(&study, out, timings),
         Command::Train(args) => run_train(args),
         Command::Check { files } => check(&files),
+        Command::Snapshot {
+            network,
+            trains,
+            out,
+        } => snapshot(&network, &trains, out.as_deref()),
         Command::Schema { out } => schema(&out),
     };
     match outcome {
@@ -186,8 +201,8 @@ fn run_study(path: &Path, out: Option<PathBuf>, timings: bool) -> Result<(), Str
     if timings {
         let t = run.timings;
         println!(
-            "  {:<28} load {:.3} s, traffic {:.3} s, metrics {:.3} s, output {:.3} s (power flow: not yet coupled)",
-            "timings", t.load_s, t.traffic_s, t.metrics_s, output_s
+            "  {:<28} load {:.3} s, traffic {:.3} s (of which power flow {:.3} s), metrics {:.3} s, output {:.3} s",
+            "timings", t.load_s, t.traffic_s, t.power_flow_s, t.metrics_s, output_s
         );
     }
     println!("  {:<28} {}", "written", out.display());
@@ -246,6 +261,18 @@ fn check(files: &[PathBuf]) -> Result<(), String> {
             files.len()
         ))
     }
+}
+
+fn snapshot(network: &Path, trains: &Path, out: Option<&Path>) -> Result<(), String> {
+    use railflow::supply;
+    let (net, snap) = supply::load_snapshot(network, trains).map_err(|e| input::render(&e))?;
+    let result = supply::run_snapshot(&net, &snap).map_err(|e| format!("error: {e}"))?;
+    print!("{}", result.table());
+    if let Some(path) = out {
+        report::write_json_atomic(path, &result).map_err(report_error)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
 }
 
 fn schema(out: &Path) -> Result<(), String> {

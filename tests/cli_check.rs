@@ -33,6 +33,7 @@ fn every_shipped_input_file_checks() {
     files.extend(shipped_json("networks"));
     files.extend(shipped_json("timetables"));
     files.extend(shipped_json("studies"));
+    files.extend(shipped_json("snapshots"));
     assert!(files.len() >= 4);
     let args: Vec<&str> = std::iter::once("check")
         .chain(files.iter().map(|p| path_str(p)))

@@ -166,7 +166,13 @@ fn kind_of(value: &Value) -> String {
 #[test]
 fn every_shipped_file_validates_against_its_schema() {
     let mut checked = 0;
-    for dir in ["rolling_stock", "networks", "timetables", "studies"] {
+    for dir in [
+        "rolling_stock",
+        "networks",
+        "timetables",
+        "studies",
+        "snapshots",
+    ] {
         for path in shipped_json(dir) {
             let value: Value =
                 serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();

@@ -231,6 +231,9 @@ pub struct TrainMotion<'a> {
     remotoring: bool,
     control: Control,
     stopped_at_s: Option<f64>,
+    /// Electrical power the line can deliver for traction and auxiliaries (W); the
+    /// tractive effort is cut to fit it. Infinite when the supply is not limiting.
+    supply_limit_w: f64,
 }
 
 /// Root-finding tolerance for event times (s).
@@ -277,6 +280,7 @@ impl<'a> TrainMotion<'a> {
             remotoring: false,
             control: Control::Traction,
             stopped_at_s: None,
+            supply_limit_w: f64::INFINITY,
         };
         motion.decide();
         motion
@@ -375,6 +379,29 @@ impl<'a> TrainMotion<'a> {
     /// Electrical power at the pantograph now (W): positive drawn, negative fed back.
     pub fn electrical_power_w(&self) -> f64 {
         self.electrical_power_of(&self.forces(), self.y[1])
+    }
+
+    /// Electrical power the driver's command asks for now, whatever the supply can give
+    /// (W): positive drawn, negative fed back. This is what the train requests from the
+    /// network; [`TrainMotion::set_supply_limit_w`] passes back what it gets.
+    pub fn requested_power_w(&self) -> f64 {
+        if self.control == Control::Stopped {
+            return self.params.auxiliary_power_w;
+        }
+        let f = self.raw_forces_at(
+            self.control,
+            self.segment_at(self.y[0]),
+            self.time_s,
+            self.y[1],
+        );
+        self.electrical_power_of(&f, self.y[1])
+    }
+
+    /// Limits the electrical power drawn for traction plus auxiliaries (W) until the
+    /// next call, e.g. to what the line delivered at the last power flow; `None` lifts
+    /// the limit. The tractive force is cut to `(limit - auxiliaries) * efficiency / v`.
+    pub fn set_supply_limit_w(&mut self, limit_w: Option<f64>) {
+        self.supply_limit_w = limit_w.map_or(f64::INFINITY, |w| w.max(0.0));
     }
 
     fn electrical_power_of(&self, f: &Forces, v: f64) -> f64 {
@@ -708,7 +735,20 @@ impl<'a> TrainMotion<'a> {
         }
     }
 
+    /// Forces with the tractive effort cut to the supply limit.
     fn forces_at(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
+        let mut f = self.raw_forces_at(control, seg, t, v);
+        if f.traction_n > 0.0 && self.supply_limit_w.is_finite() && v > 0.0 {
+            let p = self.params;
+            let wheel_w =
+                (self.supply_limit_w - p.auxiliary_power_w).max(0.0) * p.motoring_efficiency.at(v);
+            f.traction_n = f.traction_n.min(wheel_w / v);
+        }
+        f
+    }
+
+    /// Forces as the driver commands them, without the supply limit.
+    fn raw_forces_at(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
         let p = self.params;
         let mut f = Forces {
             running_resistance_n: p.running_resistance_n(v),

@@ -82,6 +82,7 @@ pub struct TrainParams {
     pub regenerating_efficiency: SpeedTable,
     pub auxiliary_power_w: f64,
     pub nominal_voltage_v: f64,
+    pub line_limits: crate::model::LineLimits,
 }
 
 impl TrainParams {
@@ -136,6 +137,7 @@ impl TrainParams {
             ),
             auxiliary_power_w: stock.drive.auxiliary_power_kw * 1e3,
             nominal_voltage_v: stock.nominal_voltage_v,
+            line_limits: stock.line_limits,
         }
     }
 
@@ -266,6 +268,7 @@ pub(crate) mod tests {
                 regenerating_efficiency_by_speed: vec![],
                 auxiliary_power_kw: 0.0,
             },
+            line_limits: Default::default(),
         }
     }
 

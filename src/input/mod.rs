@@ -60,6 +60,28 @@ pub use locate::{Found, Lines, Located, Locator, Span, line_col, locate};
 pub use path::{JsonPath, PathSeg};
 pub use problems::{Problem, Problems, Validate, unit_of};
 
+/// Like [`load_file`], then runs `check` (e.g. checks against other files); its
+/// problems are reported in this file, with its paths.
+pub fn load_file_checked<T: DeserializeOwned + Validate>(
+    path: &Path,
+    check: impl FnOnce(&T, &mut Problems),
+) -> Result<T, InputError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|source| InputError::Io {
+        file: file.clone(),
+        source,
+    })?;
+    let value: T = parse_bytes(&file, &bytes)?;
+    let mut p = Problems::new();
+    check(&value, &mut p);
+    if p.is_empty() {
+        return Ok(value);
+    }
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
+    let text = String::from_utf8_lossy(bytes);
+    Err(invalid(&file, &text, p.into_vec()))
+}
+
 /// Deserializes `text` (named `file_name` in messages) and validates it.
 pub fn parse_str<T: DeserializeOwned + Validate>(
     file_name: &str,

@@ -3,6 +3,7 @@
 
 use super::{Network, RollingStock, Study, Timetable, TrackProfile};
 use crate::input::{InputError, load_file};
+use crate::supply::SnapshotFile;
 use std::path::Path;
 
 /// Every kind of input file railflow reads.
@@ -13,15 +14,18 @@ pub enum InputKind {
     Network,
     Timetable,
     Study,
+    /// Trains at positions with requested powers, for `railflow snapshot`.
+    Snapshot,
 }
 
 impl InputKind {
-    pub const ALL: [InputKind; 5] = [
+    pub const ALL: [InputKind; 6] = [
         InputKind::RollingStock,
         InputKind::Track,
         InputKind::Network,
         InputKind::Timetable,
         InputKind::Study,
+        InputKind::Snapshot,
     ];
 
     /// The name used in schema file names (`<name>.schema.json`).
@@ -32,6 +36,7 @@ impl InputKind {
             InputKind::Network => "network",
             InputKind::Timetable => "timetable",
             InputKind::Study => "study",
+            InputKind::Snapshot => "snapshot",
         }
     }
 
@@ -43,6 +48,7 @@ impl InputKind {
             InputKind::Network => schemars::schema_for!(Network),
             InputKind::Timetable => schemars::schema_for!(Timetable),
             InputKind::Study => schemars::schema_for!(Study),
+            InputKind::Snapshot => schemars::schema_for!(SnapshotFile),
         };
         let mut text = serde_json::to_string_pretty(&schema).expect("schemas serialize");
         text.push('\n');
@@ -69,6 +75,8 @@ impl InputKind {
             Some(InputKind::Network)
         } else if object.contains_key("patterns") {
             Some(InputKind::Timetable)
+        } else if object.contains_key("trains") {
+            Some(InputKind::Snapshot)
         } else if object.contains_key("timetable") {
             Some(InputKind::Study)
         } else if object.contains_key("end_m") {
@@ -87,6 +95,8 @@ impl InputKind {
             InputKind::Timetable => load_file::<Timetable>(path).map(drop),
             // A study is checked with the files it names, against each other.
             InputKind::Study => crate::traffic::graph::LoadedStudy::load(path).map(drop),
+            // Positions are checked against a network by `railflow snapshot`.
+            InputKind::Snapshot => load_file::<SnapshotFile>(path).map(drop),
         }
     }
 }

@@ -1,5 +1,6 @@
 //! Input file types: serde structures with their validation, nothing else.
 
+mod electrical;
 mod kind;
 mod network;
 mod rolling_stock;
@@ -7,6 +8,7 @@ mod study;
 mod timetable;
 mod track;
 
+pub use electrical::*;
 pub use kind::InputKind;
 pub use network::*;
 pub use rolling_stock::*;

@@ -7,10 +7,12 @@
 //! Double track is two tracks, one per direction, usually sharing the line chainage: the
 //! "down" track then has `direction: "decreasing"` and the same gradients as the "up" track
 //! (gradients are positive uphill towards increasing chainage, whichever way trains run).
-//! A later `electrical` member (substations, contact line) will refer to such positions.
+//! The optional `electrical` member ([`Electrical`]) places the traction power supply on
+//! such positions.
 
 use std::collections::HashSet;
 
+use super::electrical::Electrical;
 use super::track::{CurveSection, GradientSection, SpeedLimitSection, TrackProfile};
 use crate::input::{Problems, Validate};
 use schemars::JsonSchema;
@@ -32,6 +34,9 @@ pub struct Network {
     pub stations: Vec<NetworkStation>,
     pub nodes: Vec<Node>,
     pub tracks: Vec<Track>,
+    /// The traction power supply; without it trains run at nominal voltage.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub electrical: Option<Electrical>,
 }
 
 /// A station: platforms on tracks refer to it by `id`.
@@ -244,6 +249,24 @@ impl Validate for Network {
                 p.index(i, |p| validate_track(t, &nodes, &stations, p));
             }
         });
+        if let Some(e) = &self.electrical {
+            p.field("electrical", |p| e.validate_in(self, p));
+            if p.is_empty() {
+                for section in crate::supply::unfed_sections(self) {
+                    let pieces: Vec<String> = section
+                        .iter()
+                        .map(|(t, a, b)| format!("{t} {a}-{b} m"))
+                        .collect();
+                    p.message(
+                        "electrical",
+                        format!(
+                            "contact line section {} has no source: no substation feeds it",
+                            pieces.join(", ")
+                        ),
+                    );
+                }
+            }
+        }
     }
 }
 
@@ -382,6 +405,7 @@ mod tests {
                 speed_limits: vec![],
                 platforms: vec![],
             }],
+            electrical: None,
         };
         let mut p = Problems::new();
         let pos = |track: &str, chainage_m| Position {

@@ -35,6 +35,72 @@ pub struct RollingStock {
     pub traction: Traction,
     pub braking: Braking,
     pub drive: Drive,
+    /// How the traction equipment reacts to the line voltage; missing members take
+    /// their defaults from EN 50163 for `nominal_voltage_v`.
+    #[serde(default, skip_serializing_if = "LineLimits::is_default")]
+    pub line_limits: LineLimits,
+}
+
+/// Line-voltage limits of a train (V, A). Defaults (EN 50163, domain.md section 4):
+/// traction falls linearly from full at `traction_full_v` (halfway between Umin1 and
+/// nominal) to zero at `traction_zero_v` (Umin1); regeneration is curtailed linearly
+/// from `regen_curtail_start_v` (Umax1) to zero at `regen_curtail_end_v` (Umax2), the
+/// rest burned in the on-board resistor; no line current limit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LineLimits {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub traction_full_v: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub traction_zero_v: Option<f64>,
+    /// Largest current drawn while motoring (A).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_line_current_a: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regen_curtail_start_v: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regen_curtail_end_v: Option<f64>,
+}
+
+impl LineLimits {
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+impl Validate for LineLimits {
+    fn validate(&self, p: &mut Problems) {
+        let fields = [
+            ("traction_full_v", self.traction_full_v),
+            ("traction_zero_v", self.traction_zero_v),
+            ("max_line_current_a", self.max_line_current_a),
+            ("regen_curtail_start_v", self.regen_curtail_start_v),
+            ("regen_curtail_end_v", self.regen_curtail_end_v),
+        ];
+        for (name, v) in fields {
+            if let Some(v) = v {
+                p.positive(name, v);
+            }
+        }
+        if let (Some(zero), Some(full)) = (self.traction_zero_v, self.traction_full_v)
+            && !(zero < full)
+        {
+            p.error(
+                "traction_zero_v",
+                zero,
+                format!("must be below traction_full_v ({full} V)"),
+            );
+        }
+        if let (Some(start), Some(end)) = (self.regen_curtail_start_v, self.regen_curtail_end_v)
+            && !(start < end)
+        {
+            p.error(
+                "regen_curtail_end_v",
+                end,
+                format!("must be above regen_curtail_start_v ({start} V)"),
+            );
+        }
+    }
 }
 
 fn default_inertia_motor() -> f64 {
@@ -161,6 +227,7 @@ impl Validate for RollingStock {
         p.validate_field("traction", &self.traction);
         p.validate_field("braking", &self.braking);
         p.validate_field("drive", &self.drive);
+        p.validate_field("line_limits", &self.line_limits);
     }
 }
 

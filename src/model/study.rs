@@ -40,6 +40,17 @@ pub struct Study {
     /// Extra dwell forced on given services, to study how delays propagate.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub delays: Vec<DelayInjection>,
+    /// Solve the traction power supply every step when the network has electrical data
+    /// (default); `false` runs the trains at nominal voltage.
+    #[serde(default = "default_true")]
+    pub power_flow: bool,
+    /// Ids of electrical elements out of service (substations, feeders, ties, ...).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outages: Vec<String>,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// A separation rule: `{"moving_block": {"margin_m": 50}}` or

@@ -1,4 +1,5 @@
 //! Jobs that tie inputs, simulation and outputs together.
 
+pub mod electrical;
 pub mod run;
 pub mod train;

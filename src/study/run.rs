@@ -5,7 +5,11 @@ use crate::dynamics::TrainParams;
 use crate::input::InputError;
 use crate::model::{SeparationRule, Study};
 use crate::report::{self, Chart, ReportError, Series};
+use crate::sim::ElectricalSupply;
+use crate::study::electrical::{ElectricalSummary, summarise_supply};
+use crate::supply::{SupplyError, SupplySystem};
 use crate::traffic::graph::{LoadedStudy, NetworkGraph, RouteError};
+use crate::traffic::sim::PowerSupply;
 use crate::traffic::sim::{
     InjectedDelay, Separation, TrafficError, TrafficResult, TrafficSettings,
     simulate_traffic_with_progress,
@@ -27,6 +31,8 @@ pub enum StudyError {
     Traffic(#[from] TrafficError),
     #[error(transparent)]
     Report(#[from] ReportError),
+    #[error("power supply: {0}")]
+    Supply(#[from] SupplyError),
 }
 
 /// The headline figures of a study run; units in the names.
@@ -50,6 +56,9 @@ pub struct StudySummary {
     pub traction_energy_wheel_kwh: f64,
     pub pantograph_drawn_energy_kwh: f64,
     pub pantograph_regenerated_energy_kwh: f64,
+    /// Substations, voltages and energy flows, when the power supply was solved.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub electrical: Option<ElectricalSummary>,
 }
 
 pub struct StudyRun {
@@ -57,14 +66,18 @@ pub struct StudyRun {
     pub result: TrafficResult,
     pub summary: StudySummary,
     pub timings: Timings,
+    /// The power supply and everything it booked (when solved).
+    pub supply: Option<ElectricalSupply>,
 }
 
 /// Wall-clock time of each phase of a run (s).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Timings {
     pub load_s: f64,
-    /// Route preparation and the time loop of all trains.
+    /// Route preparation and the time loop of all trains (power flow included).
     pub traffic_s: f64,
+    /// Of `traffic_s`: network assembly and power-flow solves.
+    pub power_flow_s: f64,
     pub metrics_s: f64,
 }
 
@@ -110,10 +123,30 @@ pub fn run_study(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<Stud
         .map(|(id, s)| (id.clone(), TrainParams::from_stock(s)))
         .collect();
     let settings = traffic_settings(&study.study);
-    let result =
-        simulate_traffic_with_progress(&graph, &study.timetable, &stock, &settings, progress)?;
+    let mut supply = match (&study.network.electrical, study.study.power_flow) {
+        (Some(_), true) => {
+            let system = SupplySystem::new(&study.network, &study.study.outages)?;
+            let services = study.timetable.services().len();
+            let every = settings
+                .trajectory_interval_s
+                .map(|i| ((i / settings.step_s).round() as u64).max(1));
+            Some(ElectricalSupply::new(system, &stock, services).keep_train_samples(every))
+        }
+        _ => None,
+    };
+    let result = simulate_traffic_with_progress(
+        &graph,
+        &study.timetable,
+        &stock,
+        &settings,
+        supply.as_mut().map(|s| s as &mut dyn PowerSupply),
+        progress,
+    )?;
     let traffic_s = clock.elapsed().as_secs_f64() - load_s;
-    let summary = summarise(&study.study, &settings, &result);
+    let mut summary = summarise(&study.study, &settings, &result);
+    summary.electrical = supply
+        .as_ref()
+        .map(|s| summarise_supply(s, &study.network, &result));
     let metrics_s = clock.elapsed().as_secs_f64() - load_s - traffic_s;
     Ok(StudyRun {
         study,
@@ -122,8 +155,10 @@ pub fn run_study(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<Stud
         timings: Timings {
             load_s,
             traffic_s,
+            power_flow_s: supply.as_ref().map_or(0.0, |s| s.solve_time_s),
             metrics_s,
         },
+        supply,
     })
 }
 
@@ -165,6 +200,7 @@ fn summarise(study: &Study, settings: &TrafficSettings, r: &TrafficResult) -> St
         traction_energy_wheel_kwh: energy(|e| e.traction_wheel_j),
         pantograph_drawn_energy_kwh: energy(|e| e.pantograph_drawn_j),
         pantograph_regenerated_energy_kwh: energy(|e| e.pantograph_returned_j),
+        electrical: None,
     }
 }
 
@@ -263,6 +299,11 @@ pub fn write_study_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, R
         report::write_csv_atomic(&out("trajectory.csv"), rows)?;
         report::write_svg_atomic(&out("train_graph.svg"), &train_graph(run))?;
     }
+    if let (Some(supply), Some(summary)) = (&run.supply, &run.summary.electrical) {
+        written.extend(crate::study::electrical::write_electrical_outputs(
+            supply, summary, r, dir,
+        )?);
+    }
     Ok(written)
 }
 
@@ -347,5 +388,8 @@ pub fn format_study_summary(s: &StudySummary) -> String {
             s.pantograph_drawn_energy_kwh, s.pantograph_regenerated_energy_kwh
         ),
     );
+    if let Some(e) = &s.electrical {
+        out.push_str(&crate::study::electrical::format_electrical_summary(e));
+    }
     out
 }

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use petgraph::Direction as Side;
 use petgraph::graph::{DiGraph, NodeIndex};
 
-use crate::input::{InputError, Problems, Validate, invalid, parse_bytes};
+use crate::input::{InputError, Problems};
 use crate::model::{
     CurveSection, GradientSection, Network, NodeKind, Pattern, RollingStock, SpeedLimitSection,
     Station, Study, Timetable, Track, TrackDirection, TrackProfile,
@@ -821,7 +821,7 @@ impl LoadedStudy {
             rolling_stock.insert(id.clone(), stock);
         }
         let timetable: Timetable =
-            load_checked(&Study::resolve(path, &study.timetable), |tt, p| {
+            crate::input::load_file_checked(&Study::resolve(path, &study.timetable), |tt, p| {
                 validate_against(tt, &network, p);
                 p.field("patterns", |p| {
                     for (i, pat) in tt.patterns.iter().enumerate() {
@@ -843,7 +843,27 @@ impl LoadedStudy {
                     }
                 });
             })?;
-        let _: Study = load_checked(path, |s: &Study, p: &mut Problems| {
+        let _: Study = crate::input::load_file_checked(path, |s: &Study, p: &mut Problems| {
+            let ids: Vec<&str> = network
+                .electrical
+                .iter()
+                .flat_map(|e| e.element_ids())
+                .collect();
+            p.field("outages", |p| {
+                for (i, o) in s.outages.iter().enumerate() {
+                    if !ids.contains(&o.as_str()) {
+                        p.index(i, |p| {
+                            p.error_here(
+                                format!("{o:?}"),
+                                format!(
+                                    "must be the id of an electrical element of {}",
+                                    network.name
+                                ),
+                            )
+                        });
+                    }
+                }
+            });
             let Some(v) = network.nominal_voltage_v else {
                 return;
             };
@@ -874,31 +894,11 @@ impl LoadedStudy {
     }
 }
 
-/// Loads and validates `path`, then runs `check`; its problems are reported in that file.
-fn load_checked<T: serde::de::DeserializeOwned + Validate>(
-    path: &Path,
-    check: impl FnOnce(&T, &mut Problems),
-) -> Result<T, InputError> {
-    let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| InputError::Io {
-        file: file.clone(),
-        source,
-    })?;
-    let value: T = parse_bytes(&file, &bytes)?;
-    let mut p = Problems::new();
-    check(&value, &mut p);
-    if p.is_empty() {
-        return Ok(value);
-    }
-    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
-    let text = String::from_utf8_lossy(bytes);
-    Err(invalid(&file, &text, p.into_vec()))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::dynamics::TrackLookup;
+    use crate::input::Validate;
     use crate::input::{deserialize_str, parse_str};
 
     /// Trunk C-J, main line J-N and branch J-H, double track on a common chainage.

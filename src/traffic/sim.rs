@@ -44,6 +44,38 @@ pub struct InjectedDelay {
     pub extra_dwell_s: f64,
 }
 
+/// A train as the power supply sees it at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupplyDemand {
+    /// Index of the service in `Timetable::services()`.
+    pub service: usize,
+    /// Index of its rolling stock in the `stock` slice.
+    pub stock: usize,
+    /// Track (index in the network file) and chainage of the pantograph, taken at the
+    /// middle of the train.
+    pub track: usize,
+    pub chainage_m: f64,
+    /// Electrical power the train asks for (W): positive drawn, negative fed back.
+    pub requested_power_w: f64,
+}
+
+/// The electrical side of a run: called once per step with every train on the line.
+pub trait PowerSupply {
+    /// Solves the supply at `time_s` for the step of `step_s` that follows and writes
+    /// the power each train gets (W, same order as `demands`) into `delivered_w`.
+    fn supply(
+        &mut self,
+        time_s: f64,
+        step_s: f64,
+        demands: &[SupplyDemand],
+        delivered_w: &mut Vec<f64>,
+    ) -> Result<(), String>;
+}
+
+/// Delivered power counts as a limit when it falls short of the request by more than
+/// this (W).
+const SUPPLY_SHORTFALL_W: f64 = 1.0;
+
 /// Settings of one traffic run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrafficSettings {
@@ -100,6 +132,8 @@ pub enum TrafficError {
     UnknownDelayStation { service: String, station: String },
     #[error("invalid traffic settings: {0}")]
     Settings(String),
+    #[error("power supply at t = {time_s} s: {message}")]
+    Supply { time_s: f64, message: String },
 }
 
 /// One stop of a service: scheduled and actual times (s after midnight).
@@ -290,15 +324,20 @@ pub fn simulate_traffic(
     stock: &[(String, TrainParams)],
     settings: &TrafficSettings,
 ) -> Result<TrafficResult, TrafficError> {
-    simulate_traffic_with_progress(graph, timetable, stock, settings, &mut |_, _| {})
+    simulate_traffic_with_progress(graph, timetable, stock, settings, None, &mut |_, _| {})
 }
 
-/// [`simulate_traffic`], calling `progress(step, steps)` once per step.
+/// [`simulate_traffic`] with an optional power supply, calling `progress(step, steps)`
+/// once per step. With a supply, every step starts with one call of
+/// [`PowerSupply::supply`] for all trains on the line (running or dwelling); a train
+/// that gets less than it asked for runs the step with its traction cut to what it got
+/// (the coupling lags by one step, as in co-simulation tools).
 pub fn simulate_traffic_with_progress(
     graph: &NetworkGraph,
     timetable: &Timetable,
     stock: &[(String, TrainParams)],
     settings: &TrafficSettings,
+    mut supply: Option<&mut dyn PowerSupply>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrafficResult, TrafficError> {
     if !(settings.step_s > 0.0 && settings.end_s >= settings.start_s) {
@@ -335,6 +374,9 @@ pub fn simulate_traffic_with_progress(
         .trajectory_interval_s
         .map(|i| ((i / settings.step_s).round() as u64).max(1));
     let mut occupancy: Vec<Vec<Occupation>> = vec![Vec::new(); n_tracks];
+    let mut demands: Vec<SupplyDemand> = Vec::new();
+    let mut demand_of: Vec<usize> = Vec::new();
+    let mut delivered_w: Vec<f64> = Vec::new();
 
     for k in 0..=steps {
         let t = settings.start_s + k as f64 * settings.step_s;
@@ -375,6 +417,17 @@ pub fn simulate_traffic_with_progress(
         progress(k, steps);
         if k == steps {
             break;
+        }
+        if let Some(supply) = supply.as_deref_mut() {
+            supply_step(
+                supply,
+                t,
+                settings.step_s,
+                &mut trains,
+                &plans,
+                stock,
+                (&mut demands, &mut demand_of, &mut delivered_w),
+            )?;
         }
         for tr in trains.iter_mut() {
             let plan = &plans[tr.plan];
@@ -505,6 +558,55 @@ pub fn simulate_traffic_with_progress(
         train_sets_needed: count,
         trajectory,
     })
+}
+
+/// One call of the power supply: collects the trains on the line, solves, and cuts the
+/// traction of each train that got less than it asked for.
+fn supply_step(
+    supply: &mut dyn PowerSupply,
+    t: f64,
+    step_s: f64,
+    trains: &mut [TrainRun],
+    plans: &[PatternPlan],
+    stock: &[(String, TrainParams)],
+    (demands, demand_of, delivered_w): (&mut Vec<SupplyDemand>, &mut Vec<usize>, &mut Vec<f64>),
+) -> Result<(), TrafficError> {
+    demands.clear();
+    demand_of.clear();
+    for (i, tr) in trains.iter().enumerate() {
+        let requested_power_w = match &tr.phase {
+            Phase::Running { motion, .. } => motion.requested_power_w(),
+            Phase::Dwelling { .. } => stock[plans[tr.plan].stock].1.auxiliary_power_w,
+            Phase::NotStarted | Phase::Done => continue,
+        };
+        let Some(front) = front_route_m(tr, plans) else {
+            continue;
+        };
+        let plan = &plans[tr.plan];
+        let at = plan
+            .route
+            .locate(front - 0.5 * stock[plan.stock].1.length_m);
+        demands.push(SupplyDemand {
+            service: tr.service,
+            stock: plan.stock,
+            track: at.track,
+            chainage_m: at.chainage_m,
+            requested_power_w,
+        });
+        demand_of.push(i);
+    }
+    delivered_w.clear();
+    supply
+        .supply(t, step_s, demands, delivered_w)
+        .map_err(|message| TrafficError::Supply { time_s: t, message })?;
+    for (d, (&i, &got)) in demands.iter().zip(demand_of.iter().zip(delivered_w.iter())) {
+        if let Phase::Running { motion, .. } = &mut trains[i].phase {
+            let limited =
+                d.requested_power_w > 0.0 && got < d.requested_power_w - SUPPLY_SHORTFALL_W;
+            motion.set_supply_limit_w(limited.then_some(got));
+        }
+    }
+    Ok(())
 }
 
 /// Opens a hold record when the train starts being held, closes it when released.
