@@ -8,6 +8,9 @@
 //! same rule for every term, so the per-step power balance of the solver carries over
 //! to the energies).
 
+#[cfg(test)]
+mod tests;
+
 use crate::dynamics::TrainParams;
 use crate::powerflow::{
     PowerFlowSolution, PowerFlowSolver, SolverParameters, TrainElectricalLimits,
