@@ -9,6 +9,7 @@
 
 pub mod dynamics;
 pub mod input;
+pub mod metrics;
 pub mod model;
 pub mod powerflow;
 pub mod report;

@@ -1,0 +1,565 @@
+//! Uniformly sampled series: whole-run statistics, trailing-window maxima, energy and the
+//! load-duration curve.
+//!
+//! Sampling convention: sample `i` holds its value over `[t_i, t_i + dt)` with
+//! `t_i = start_s + i * dt_s` (a zero-order hold, as a fixed-step simulation produces), so
+//! the run lasts `n * dt_s` and every integral is the rectangle sum `sum x_i * dt_s`.
+
+use super::MetricsError;
+use super::sum::{Dd, sum};
+
+/// Largest accepted magnitude of a sample, start time or run duration: keeps squares,
+/// sums and integrals finite (1e100 squared times 1e100 samples is still below f64::MAX).
+pub const MAX_MAGNITUDE: f64 = 1e100;
+
+/// A uniformly sampled series (SI units of whatever it holds), checked on construction:
+/// `dt_s` finite and > 0, at least one sample, every sample finite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Series<'a> {
+    start_s: f64,
+    dt_s: f64,
+    samples: &'a [f64],
+}
+
+/// Whole-run statistics of a [`Series`], in the unit of its samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunStats {
+    /// Run duration `n * dt` (s).
+    pub duration_s: f64,
+    /// Largest sample and the start time of its (first) step.
+    pub max: f64,
+    pub max_at_s: f64,
+    /// Smallest sample and the start time of its (first) step.
+    pub min: f64,
+    pub min_at_s: f64,
+    /// Time mean `(1/T) integral x dt`.
+    pub mean: f64,
+    /// Root mean square `sqrt((1/T) integral x^2 dt)`.
+    pub rms: f64,
+}
+
+/// The worst trailing window of one duration: the maximum over all windows of the mean
+/// and of the RMS, in the unit of the samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowMax {
+    /// Duration asked for (s).
+    pub duration_s: f64,
+    /// Duration actually averaged over (s): `k * dt` with `k = round(duration_s / dt)`
+    /// samples (at least 1), or the whole run when the window is longer than the run.
+    pub effective_duration_s: f64,
+    /// True when `k` exceeds the number of samples: then the "window" is the whole run
+    /// (its mean and RMS), ending at the end of the run.
+    pub window_longer_than_run: bool,
+    /// Largest trailing mean and the time at which that window ends (first if tied).
+    pub max_mean: f64,
+    pub max_mean_end_s: f64,
+    /// Largest trailing RMS and the time at which that window ends (first if tied).
+    pub max_rms: f64,
+    pub max_rms_end_s: f64,
+}
+
+/// Integral of a signed series split by sign, in (unit of samples) x s; for power in W
+/// this is energy in J.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SignedIntegral {
+    /// `integral max(x, 0) dt`.
+    pub positive: f64,
+    /// `integral max(-x, 0) dt`, a non-negative number.
+    pub negative: f64,
+}
+
+/// One point of a duration curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DurationPoint {
+    /// Fraction of the run, 0..=1.
+    pub time_fraction: f64,
+    /// The same as a time from the start of the sorted curve (s).
+    pub time_s: f64,
+    /// Value of the curve there (unit of the samples).
+    pub value: f64,
+}
+
+/// Prefix sums of the samples and of their squares, compensated ([`Dd`]).
+struct Prefix {
+    values: Vec<Dd>,
+    squares: Vec<Dd>,
+}
+
+impl Prefix {
+    fn new(samples: &[f64]) -> Self {
+        let mut values = Vec::with_capacity(samples.len() + 1);
+        let mut squares = Vec::with_capacity(samples.len() + 1);
+        let (mut v, mut q) = (Dd::default(), Dd::default());
+        values.push(v);
+        squares.push(q);
+        for &x in samples {
+            v = v.add(x);
+            q = q.add(x * x);
+            values.push(v);
+            squares.push(q);
+        }
+        Prefix { values, squares }
+    }
+
+    /// Sums of the `k` samples ending before index `j` (samples `j - k .. j`), for
+    /// `j = k ..= n`, as `(j, sum, sum of squares)`. Requires `1 <= k <= n`.
+    fn windows(&self, k: usize) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
+        (k..self.values.len()).map(move |j| {
+            let s = self.values[j].minus(self.values[j - k]);
+            let q = self.squares[j].minus(self.squares[j - k]);
+            (j, s, q)
+        })
+    }
+}
+
+impl<'a> Series<'a> {
+    /// Checks and wraps `samples` taken every `dt_s` seconds from `start_s`.
+    pub fn new(start_s: f64, dt_s: f64, samples: &'a [f64]) -> Result<Self, MetricsError> {
+        if !(start_s.is_finite() && start_s.abs() <= MAX_MAGNITUDE) {
+            return Err(MetricsError::InvalidStart { start_s });
+        }
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(MetricsError::InvalidTimeStep { dt_s });
+        }
+        if samples.is_empty() {
+            return Err(MetricsError::EmptySeries);
+        }
+        let duration_s = samples.len() as f64 * dt_s;
+        if !(duration_s <= MAX_MAGNITUDE) {
+            return Err(MetricsError::InvalidTimeStep { dt_s });
+        }
+        if let Some((index, &value)) = samples
+            .iter()
+            .enumerate()
+            .find(|(_, x)| !(x.is_finite() && x.abs() <= MAX_MAGNITUDE))
+        {
+            return Err(MetricsError::InvalidSample { index, value });
+        }
+        Ok(Series {
+            start_s,
+            dt_s,
+            samples,
+        })
+    }
+
+    pub fn start_s(&self) -> f64 {
+        self.start_s
+    }
+
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    pub fn samples(&self) -> &'a [f64] {
+        self.samples
+    }
+
+    /// Number of samples (at least 1).
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Always false: construction rejects empty series.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// Run duration `n * dt` (s).
+    pub fn duration_s(&self) -> f64 {
+        self.samples.len() as f64 * self.dt_s
+    }
+
+    /// Start time of step `i` (s): `start_s + i * dt_s`; `i = n` is the end of the run.
+    pub fn time_s(&self, i: usize) -> f64 {
+        self.start_s + i as f64 * self.dt_s
+    }
+
+    /// Peak, minimum, mean and RMS over the whole run.
+    pub fn stats(&self) -> RunStats {
+        let n = self.samples.len() as f64;
+        let (mut max_i, mut min_i) = (0, 0);
+        for (i, &x) in self.samples.iter().enumerate() {
+            if x > self.samples[max_i] {
+                max_i = i;
+            }
+            if x < self.samples[min_i] {
+                min_i = i;
+            }
+        }
+        // Mean and RMS of a zero-order-hold signal: (1/T) sum x_i dt = (1/n) sum x_i.
+        let mean = sum(self.samples.iter().copied()) / n;
+        let mean_square = sum(self.samples.iter().map(|x| x * x)) / n;
+        RunStats {
+            duration_s: self.duration_s(),
+            max: self.samples[max_i],
+            max_at_s: self.time_s(max_i),
+            min: self.samples[min_i],
+            min_at_s: self.time_s(min_i),
+            mean,
+            rms: mean_square.max(0.0).sqrt(),
+        }
+    }
+
+    /// Integral over the run, split into its positive and negative parts (rectangle rule,
+    /// `sum max(+-x_i, 0) * dt`).
+    pub fn signed_integral(&self) -> SignedIntegral {
+        let positive = sum(self.samples.iter().map(|x| x.max(0.0))) * self.dt_s;
+        let negative = sum(self.samples.iter().map(|x| (-x).max(0.0))) * self.dt_s;
+        SignedIntegral { positive, negative }
+    }
+
+    /// Number of samples averaged for a window of `duration_s`: `round(duration_s / dt)`,
+    /// at least 1.
+    fn window_samples(&self, duration_s: f64) -> usize {
+        // `as` saturates for huge ratios, which then count as longer than the run.
+        ((duration_s / self.dt_s).round() as usize).max(1)
+    }
+
+    /// For each window duration (s), the worst trailing window of the mean and of the RMS.
+    ///
+    /// A trailing window of `k` samples ending at step `j` averages samples
+    /// `j - k + 1 ..= j`; the maximum is taken over every `j >= k - 1` (windows that fit
+    /// entirely inside the run). Each window costs O(n) through compensated prefix sums
+    /// (mean = (S_j - S_{j-k}) / k, mean square likewise from the sums of squares).
+    ///
+    /// Windows longer than the run (`k > n`) report the mean and RMS of the whole run,
+    /// ending at the end of the run, flagged `window_longer_than_run`: the load the
+    /// equipment actually carried, rather than a mean diluted by an assumed idle time.
+    pub fn window_maxima(&self, windows_s: &[f64]) -> Result<Vec<WindowMax>, MetricsError> {
+        if let Some((index, &duration_s)) = windows_s
+            .iter()
+            .enumerate()
+            .find(|(_, w)| !(w.is_finite() && **w > 0.0))
+        {
+            return Err(MetricsError::InvalidWindow { index, duration_s });
+        }
+        let n = self.samples.len();
+        let prefix = Prefix::new(self.samples);
+        let whole = self.stats();
+        let out = windows_s
+            .iter()
+            .map(|&duration_s| {
+                let k = self.window_samples(duration_s);
+                if k > n {
+                    return WindowMax {
+                        duration_s,
+                        effective_duration_s: self.duration_s(),
+                        window_longer_than_run: true,
+                        max_mean: whole.mean,
+                        max_mean_end_s: self.time_s(n),
+                        max_rms: whole.rms,
+                        max_rms_end_s: self.time_s(n),
+                    };
+                }
+                let kf = k as f64;
+                let (mut best_mean, mut best_mean_j) = (f64::NEG_INFINITY, k);
+                let (mut best_ms, mut best_ms_j) = (f64::NEG_INFINITY, k);
+                for (j, s, q) in prefix.windows(k) {
+                    let mean = s / kf;
+                    let mean_square = q / kf;
+                    if mean > best_mean {
+                        (best_mean, best_mean_j) = (mean, j);
+                    }
+                    if mean_square > best_ms {
+                        (best_ms, best_ms_j) = (mean_square, j);
+                    }
+                }
+                WindowMax {
+                    duration_s,
+                    effective_duration_s: kf * self.dt_s,
+                    window_longer_than_run: false,
+                    max_mean: best_mean,
+                    max_mean_end_s: self.time_s(best_mean_j),
+                    max_rms: best_ms.max(0.0).sqrt(),
+                    max_rms_end_s: self.time_s(best_ms_j),
+                }
+            })
+            .collect();
+        Ok(out)
+    }
+
+    /// Duration curve: the samples sorted in descending order, read at `points` evenly
+    /// spaced fractions of the run `f_k = k / (points - 1)`. The value at `f` is the sample
+    /// of descending rank `floor(f * n)` (the minimum at `f = 1`): the level that is
+    /// equalled or exceeded for more than the fraction `f` of the run. `points >= 2`.
+    pub fn duration_curve(&self, points: usize) -> Result<Vec<DurationPoint>, MetricsError> {
+        if points < 2 {
+            return Err(MetricsError::InvalidPointCount { points });
+        }
+        let mut sorted = self.samples.to_vec();
+        sorted.sort_by(|a, b| b.total_cmp(a));
+        let n = sorted.len();
+        let last = points - 1;
+        let out = (0..points)
+            .map(|k| {
+                // floor(k * n / last) in integers, so that fractions i/n land exactly.
+                let rank = ((k as u128 * n as u128) / last as u128) as usize;
+                let time_fraction = k as f64 / last as f64;
+                DurationPoint {
+                    time_fraction,
+                    time_s: time_fraction * self.duration_s(),
+                    value: sorted[rank.min(n - 1)],
+                }
+            })
+            .collect();
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol * b.abs().max(1.0)
+    }
+
+    #[test]
+    fn rejects_bad_series() {
+        assert_eq!(
+            Series::new(0.0, 0.0, &[1.0]),
+            Err(MetricsError::InvalidTimeStep { dt_s: 0.0 })
+        );
+        assert!(matches!(
+            Series::new(0.0, f64::NAN, &[1.0]),
+            Err(MetricsError::InvalidTimeStep { .. })
+        ));
+        assert_eq!(
+            Series::new(0.0, -1.0, &[1.0]),
+            Err(MetricsError::InvalidTimeStep { dt_s: -1.0 })
+        );
+        assert_eq!(Series::new(0.0, 1.0, &[]), Err(MetricsError::EmptySeries));
+        assert!(matches!(
+            Series::new(0.0, 1.0, &[1.0, f64::NAN]),
+            Err(MetricsError::InvalidSample { index: 1, .. })
+        ));
+        assert_eq!(
+            Series::new(0.0, 1.0, &[f64::INFINITY]),
+            Err(MetricsError::InvalidSample {
+                index: 0,
+                value: f64::INFINITY
+            })
+        );
+        assert_eq!(
+            Series::new(0.0, 1.0, &[1e101]),
+            Err(MetricsError::InvalidSample {
+                index: 0,
+                value: 1e101
+            })
+        );
+        assert!(matches!(
+            Series::new(f64::NAN, 1.0, &[1.0]),
+            Err(MetricsError::InvalidStart { .. })
+        ));
+        assert!(matches!(
+            Series::new(0.0, 1e300, &[1.0]),
+            Err(MetricsError::InvalidTimeStep { .. })
+        ));
+        let s = Series::new(0.0, 1.0, &[1.0]).unwrap();
+        assert_eq!(
+            s.window_maxima(&[60.0, 0.0]),
+            Err(MetricsError::InvalidWindow {
+                index: 1,
+                duration_s: 0.0
+            })
+        );
+        assert!(s.window_maxima(&[f64::NAN]).is_err());
+        assert_eq!(
+            s.duration_curve(1),
+            Err(MetricsError::InvalidPointCount { points: 1 })
+        );
+    }
+
+    /// Step: 0 A for 10 s, then 100 A for 5 s (dt = 1 s, t0 = 100 s).
+    /// Whole run: mean 500/15 = 33.33 A, RMS sqrt(50000/15) = 57.735 A, peak 100 A at 110 s.
+    /// A 4 s window fits inside the step: mean = RMS = 100 A, first ending at 114 s.
+    /// An 8 s window ending at 115 s holds 3 zeros and 5 x 100: mean 62.5 A,
+    /// RMS sqrt(5e4/8) = 79.057 A.
+    #[test]
+    fn step_series() {
+        let mut x = vec![0.0; 10];
+        x.extend([100.0; 5]);
+        let s = Series::new(100.0, 1.0, &x).unwrap();
+        let st = s.stats();
+        assert_eq!(st.duration_s, 15.0);
+        assert!(close(st.mean, 100.0 / 3.0, 1e-15));
+        assert!(close(st.rms, (50_000.0f64 / 15.0).sqrt(), 1e-15));
+        assert_eq!((st.max, st.max_at_s), (100.0, 110.0));
+        assert_eq!((st.min, st.min_at_s), (0.0, 100.0));
+
+        let w = s.window_maxima(&[4.0, 8.0]).unwrap();
+        assert_eq!(w[0].max_mean, 100.0);
+        assert_eq!(w[0].max_mean_end_s, 114.0);
+        assert_eq!(w[0].max_rms, 100.0);
+        assert_eq!(w[0].effective_duration_s, 4.0);
+        assert!(!w[0].window_longer_than_run);
+        assert_eq!(w[1].max_mean, 62.5);
+        assert_eq!(w[1].max_mean_end_s, 115.0);
+        assert!(close(w[1].max_rms, (50_000.0f64 / 8.0).sqrt(), 1e-15));
+        assert_eq!(w[1].max_rms_end_s, 115.0);
+    }
+
+    /// Square wave 0 / 200 A, period 4 s (2 s each), dt = 0.5 s, 10 periods (40 s).
+    /// 2 s window: mean = RMS = 200 A. 4 s window (any phase): mean 100 A,
+    /// RMS sqrt(200^2 / 2) = 141.42 A. 3 s window: at best 4 of 6 samples high:
+    /// mean 133.33 A, RMS 200 sqrt(2/3) = 163.30 A.
+    /// A 60 s window is longer than the run: whole-run mean 100 A, RMS 141.42 A, ending
+    /// at the end of the run; the run's 40 s window (exactly the run) is not flagged.
+    #[test]
+    fn square_wave_and_windows_longer_than_run() {
+        let x: Vec<f64> = (0..80)
+            .map(|i| if (i / 4) % 2 == 0 { 200.0 } else { 0.0 })
+            .collect();
+        let s = Series::new(0.0, 0.5, &x).unwrap();
+        let w = s.window_maxima(&[2.0, 4.0, 3.0, 60.0, 40.0]).unwrap();
+        assert_eq!((w[0].max_mean, w[0].max_rms), (200.0, 200.0));
+        assert_eq!(w[0].max_mean_end_s, 2.0);
+        assert!(close(w[1].max_mean, 100.0, 1e-15));
+        assert!(close(w[1].max_rms, 200.0 / 2f64.sqrt(), 1e-15));
+        assert!(close(w[2].max_mean, 400.0 / 3.0, 1e-15));
+        assert!(close(w[2].max_rms, 200.0 * (2.0f64 / 3.0).sqrt(), 1e-15));
+        assert_eq!(w[2].max_mean_end_s, 3.0);
+
+        assert!(w[3].window_longer_than_run);
+        assert_eq!(w[3].effective_duration_s, 40.0);
+        assert!(close(w[3].max_mean, 100.0, 1e-15));
+        assert!(close(w[3].max_rms, 200.0 / 2f64.sqrt(), 1e-15));
+        assert_eq!((w[3].max_mean_end_s, w[3].max_rms_end_s), (40.0, 40.0));
+        assert_eq!(w[3].duration_s, 60.0);
+
+        assert!(!w[4].window_longer_than_run);
+        assert_eq!(w[4].effective_duration_s, 40.0);
+        assert!(close(w[4].max_mean, 100.0, 1e-15));
+        assert_eq!(w[4].max_mean_end_s, 40.0);
+    }
+
+    /// Window durations are rounded to whole samples (at least one).
+    #[test]
+    fn window_rounding() {
+        let x = [1.0, 5.0, 3.0];
+        let s = Series::new(0.0, 2.0, &x).unwrap();
+        // 0.5 s -> 1 sample (2 s); 3.2 s -> 2 samples (4 s); 7 s -> 4 samples > 3.
+        let w = s.window_maxima(&[0.5, 3.2, 7.0]).unwrap();
+        assert_eq!((w[0].effective_duration_s, w[0].max_mean), (2.0, 5.0));
+        assert_eq!(w[0].max_mean_end_s, 4.0);
+        assert_eq!((w[1].effective_duration_s, w[1].max_mean), (4.0, 4.0));
+        assert_eq!(w[1].max_mean_end_s, 6.0);
+        assert!(w[2].window_longer_than_run);
+        assert_eq!(w[2].max_mean, 3.0);
+        // Single sample: every window is that sample.
+        let one = Series::new(5.0, 1.0, &[-7.0]).unwrap();
+        let w = one.window_maxima(&[1.0, 3600.0]).unwrap();
+        assert_eq!(
+            (w[0].max_mean, w[0].max_rms, w[0].max_mean_end_s),
+            (-7.0, 7.0, 6.0)
+        );
+        assert_eq!((w[1].max_mean, w[1].max_rms), (-7.0, 7.0));
+        assert!(w[1].window_longer_than_run);
+    }
+
+    #[test]
+    fn signed_integral_splits_by_sign() {
+        // 2 s steps: +3, -1, +2, -4 -> positive (3 + 2) * 2 = 10, negative (1 + 4) * 2 = 10.
+        let s = Series::new(0.0, 2.0, &[3.0, -1.0, 2.0, -4.0]).unwrap();
+        let e = s.signed_integral();
+        assert_eq!((e.positive, e.negative), (10.0, 10.0));
+        let e = Series::new(0.0, 0.5, &[0.0]).unwrap().signed_integral();
+        assert_eq!((e.positive, e.negative), (0.0, 0.0));
+    }
+
+    /// Every trailing-window sum from the compensated prefix sums equals the direct sum,
+    /// even after a huge early spike that makes naive prefix sums lose small windows.
+    #[test]
+    fn prefix_windows_survive_a_huge_spike() {
+        let mut x = vec![1e12];
+        x.extend((0..1000).map(|i| 0.25 + (i % 7) as f64));
+        let p = Prefix::new(&x);
+        for k in [1, 3, 50] {
+            for (j, s, q) in p.windows(k) {
+                let direct = sum(x[j - k..j].iter().copied());
+                let direct_sq = sum(x[j - k..j].iter().map(|v| v * v));
+                assert!(close(s, direct, 1e-15), "k {k} j {j}: {s} vs {direct}");
+                assert!(
+                    close(q, direct_sq, 1e-15),
+                    "k {k} j {j}: {q} vs {direct_sq}"
+                );
+            }
+        }
+        // The same with naive prefix sums of squares (1e24 then small terms) is wrong.
+        let mut naive = 0.0;
+        let prefix: Vec<f64> = std::iter::once(0.0)
+            .chain(x.iter().map(|v| {
+                naive += v * v;
+                naive
+            }))
+            .collect();
+        assert_ne!(prefix[3] - prefix[2], x[2] * x[2]);
+    }
+
+    /// A day at 1.2 s steps (72 000 samples) of a substation-like current: a base load
+    /// with large steps and a slow ripple. Every window's maximum mean and RMS from the
+    /// prefix sums matches a direct compensated sum over every window.
+    #[test]
+    fn day_long_series_matches_direct_computation() {
+        let n = 72_000;
+        let dt = 1.2;
+        let x: Vec<f64> = (0..n)
+            .map(|i| {
+                let t = i as f64 * dt;
+                let base = 1500.0 + 800.0 * (t / 5400.0).sin();
+                let train = if (i * 7919) % 97 < 20 { 3500.0 } else { 0.0 };
+                let regen = if (i * 104_729) % 89 < 6 { -2500.0 } else { 0.0 };
+                base + train + regen + (i % 13) as f64 * 0.1
+            })
+            .collect();
+        let s = Series::new(21_600.0, dt, &x).unwrap();
+        let windows = crate::metrics::DEFAULT_WINDOWS_S;
+        let got = s.window_maxima(&windows).unwrap();
+        for (w, g) in windows.iter().zip(&got) {
+            let k = ((w / dt).round() as usize).max(1);
+            // Plain sums: at most 6000 terms of one sign-mixed magnitude, error ~1e-13.
+            let mean_of = |end: usize| x[end - k..end].iter().sum::<f64>() / k as f64;
+            let ms_of = |end: usize| x[end - k..end].iter().map(|v| v * v).sum::<f64>() / k as f64;
+            let best_mean = (k..=n).map(mean_of).fold(f64::NEG_INFINITY, f64::max);
+            let best_ms = (k..=n).map(ms_of).fold(f64::NEG_INFINITY, f64::max);
+            assert!(
+                close(g.max_mean, best_mean, 1e-11),
+                "{w} s: {g:?} vs {best_mean}"
+            );
+            assert!(close(g.max_rms, best_ms.sqrt(), 1e-11), "{w} s: {g:?}");
+            // The reported end times point at windows that reach the maxima.
+            let end = ((g.max_mean_end_s - 21_600.0) / dt).round() as usize;
+            assert!(close(mean_of(end), best_mean, 1e-11), "{w} s: {g:?}");
+            let end = ((g.max_rms_end_s - 21_600.0) / dt).round() as usize;
+            assert!(close(ms_of(end), best_ms, 1e-11), "{w} s: {g:?}");
+            assert_eq!(g.effective_duration_s, k as f64 * dt);
+            assert!(!g.window_longer_than_run);
+        }
+        // The 1 s window (1 sample at 1.2 s) is the peak sample.
+        assert_eq!(got[0].max_mean, s.stats().max);
+    }
+
+    #[test]
+    fn duration_curve_sorts_and_resamples() {
+        // Sorted descending: 9 7 5 3 (each a quarter of the 8 s run).
+        let s = Series::new(0.0, 2.0, &[3.0, 9.0, 5.0, 7.0]).unwrap();
+        let c = s.duration_curve(5).unwrap();
+        let values: Vec<f64> = c.iter().map(|p| p.value).collect();
+        assert_eq!(values, [9.0, 7.0, 5.0, 3.0, 3.0]);
+        let fr: Vec<f64> = c.iter().map(|p| p.time_fraction).collect();
+        assert_eq!(fr, [0.0, 0.25, 0.5, 0.75, 1.0]);
+        assert_eq!(c[2].time_s, 4.0);
+        // Fewer points than samples: 0, 1/2, 1 of 4 samples -> ranks 0, 2, 3.
+        let c = s.duration_curve(3).unwrap();
+        let values: Vec<f64> = c.iter().map(|p| p.value).collect();
+        assert_eq!(values, [9.0, 5.0, 3.0]);
+        // A single sample is a flat curve.
+        let one = Series::new(0.0, 1.0, &[4.0]).unwrap();
+        assert!(
+            one.duration_curve(4)
+                .unwrap()
+                .iter()
+                .all(|p| p.value == 4.0)
+        );
+    }
+}
