@@ -4,15 +4,29 @@
 //! - [`Series`]: a uniformly sampled series; whole-run statistics, trailing-window maxima
 //!   of the mean and RMS (O(n) per window through compensated prefix sums), signed
 //!   integrals and duration curves.
+//! - [`PowerSummary`], [`CurrentSummary`], [`power_duration_curve`],
+//!   [`current_duration_curve`]: substation / feeder loading in report units.
+//! - [`DutyClass`] (class VI by default), [`SubstationRating`], [`assess_rating`]: the worst
+//!   windows against the rating, level by level, with utilisation and verdict.
 //!
 //! Conventions: SI inside (W, A, V, s); report types (those deriving `Serialize`) carry
 //! engineer units in their field names (`energy_kwh`, `peak_power_kw`, `rms_current_a`).
 //! Inputs are checked and bad ones give a [`MetricsError`], never a panic.
 
+mod duty;
 mod series;
+mod substation;
 mod sum;
 
+pub use duty::{
+    CurrentCheck, DutyClass, Governing, LevelAssessment, LoadLevel, PowerCheck, RatedQuantity,
+    RatingAssessment, SubstationRating, assess_rating, validate_duty_classes, windows_for_classes,
+};
 pub use series::{DurationPoint, MAX_MAGNITUDE, RunStats, Series, SignedIntegral, WindowMax};
+pub use substation::{
+    CurrentDurationPoint, CurrentSummary, CurrentWindow, J_PER_KWH, PowerDurationPoint,
+    PowerSummary, PowerWindow, current_duration_curve, power_duration_curve,
+};
 
 /// Default trailing windows (s): 1 s, 1 min, 5 min, 15 min, 30 min, 1 h, 2 h (issue 5).
 pub const DEFAULT_WINDOWS_S: [f64; 7] = [1.0, 60.0, 300.0, 900.0, 1800.0, 3600.0, 7200.0];
@@ -32,4 +46,15 @@ pub enum MetricsError {
     InvalidWindow { index: usize, duration_s: f64 },
     #[error("a duration curve needs at least 2 points, asked for {points}")]
     InvalidPointCount { points: usize },
+    #[error("invalid {what}: {}", problems.join("; "))]
+    InvalidInput {
+        what: &'static str,
+        problems: Vec<String>,
+    },
+    #[error("the rating has a {quantity} value but no {quantity} summary was given")]
+    MissingSummary { quantity: &'static str },
+    #[error("no trailing window of {duration_s} s was computed (see windows_for_classes)")]
+    MissingWindow { duration_s: f64 },
+    #[error("no trailing windows were computed, the continuous level cannot be assessed")]
+    NoWindows,
 }
