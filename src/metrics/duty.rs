@@ -328,16 +328,6 @@ pub struct RatingAssessment {
     pub pass: bool,
 }
 
-fn invalid(what: &'static str, problems: Vec<Problem>) -> MetricsError {
-    MetricsError::InvalidInput {
-        what,
-        problems: problems
-            .iter()
-            .map(|p| format!("{}: {}", p.path, p.message))
-            .collect(),
-    }
-}
-
 /// The window a level is compared with: its own duration, or the longest for continuous.
 fn level_window(level: &LoadLevel, durations: &[f64]) -> Result<usize, MetricsError> {
     match level.duration_s {
@@ -366,12 +356,12 @@ pub fn assess_rating(
 ) -> Result<RatingAssessment, MetricsError> {
     let problems = class.problems();
     if !problems.is_empty() {
-        return Err(invalid("duty class", problems));
+        return Err(MetricsError::invalid("duty class", &problems));
     }
     let mut p = Problems::new();
     rating.validate(&mut p);
     if !p.is_empty() {
-        return Err(invalid("substation rating", p.into_vec()));
+        return Err(MetricsError::invalid("substation rating", p.problems()));
     }
     let power = match rating.power_kw {
         Some(kw) => Some((
