@@ -500,6 +500,23 @@ mod tests {
     }
 
     #[test]
+    fn schemas_are_closed() {
+        let schema = serde_json::to_value(schemars::schema_for!(DutyClass)).unwrap();
+        assert_eq!(schema["additionalProperties"], serde_json::json!(false));
+        assert_eq!(schema["required"], serde_json::json!(["name", "levels"]));
+        let schema = serde_json::to_value(schemars::schema_for!(SubstationRating)).unwrap();
+        assert_eq!(schema["additionalProperties"], serde_json::json!(false));
+        let bad = r#"{"power_kw": 4000, "current_a": 3000}"#;
+        assert!(parse_str::<SubstationRating>("r.json", bad).is_err());
+        let bad = r#"{}"#;
+        let err = parse_str::<SubstationRating>("r.json", bad).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("must give power_kw, current_ka or both")
+        );
+    }
+
+    #[test]
     fn validation_reports_every_problem() {
         let lvl = |load_pct: f64, duration_s: Option<f64>| LoadLevel {
             load_pct,
@@ -664,6 +681,19 @@ mod tests {
         assert_eq!(a.governing.quantity, RatedQuantity::RmsCurrent);
         assert_eq!(a.governing.duration_s, None);
         assert!((l[0].utilisation - rms_2h / 3000.0).abs() < 1e-12);
+
+        let v = serde_json::to_value(&a).unwrap();
+        assert_eq!(v["governing"]["quantity"], serde_json::json!("rms_current"));
+        assert_eq!(v["levels"][0]["duration_s"], serde_json::Value::Null);
+        assert_eq!(
+            v["levels"][2]["current"]["worst_rms_current_a"],
+            serde_json::json!(8000.0)
+        );
+        assert_eq!(
+            v["levels"][2]["power"]["allowed_power_kw"],
+            serde_json::json!(13_500.0)
+        );
+        assert_eq!(v["pass"], serde_json::json!(false));
 
         // A 3.2 kA rating passes: governing is still continuous on current.
         let rating = SubstationRating {

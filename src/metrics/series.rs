@@ -186,7 +186,9 @@ impl<'a> Series<'a> {
                 min_i = i;
             }
         }
-        // Mean and RMS of a zero-order-hold signal: (1/T) sum x_i dt = (1/n) sum x_i.
+        // Mean and RMS of a zero-order-hold signal: (1/T) sum x_i dt = (1/n) sum x_i and
+        // sqrt((1/n) sum x_i^2), the thermal-equivalent current of rectifier rating
+        // practice (IEC 60146-1-1 / EN 50328; domain.md section 4).
         let mean = sum(self.samples.iter().copied()) / n;
         let mean_square = sum(self.samples.iter().map(|x| x * x)) / n;
         RunStats {
@@ -203,6 +205,7 @@ impl<'a> Series<'a> {
     /// Integral over the run, split into its positive and negative parts (rectangle rule,
     /// `sum max(+-x_i, 0) * dt`).
     pub fn signed_integral(&self) -> SignedIntegral {
+        // E+ = integral max(P, 0) dt, E- = integral max(-P, 0) dt (rectangle rule).
         let positive = sum(self.samples.iter().map(|x| x.max(0.0))) * self.dt_s;
         let negative = sum(self.samples.iter().map(|x| (-x).max(0.0))) * self.dt_s;
         SignedIntegral { positive, negative }
@@ -254,6 +257,9 @@ impl<'a> Series<'a> {
                 let kf = k as f64;
                 let (mut best_mean, mut best_mean_j) = (f64::NEG_INFINITY, k);
                 let (mut best_ms, mut best_ms_j) = (f64::NEG_INFINITY, k);
+                // Trailing-window mean (1/k) sum_{i=j-k}^{j-1} x_i and RMS
+                // sqrt((1/k) sum x_i^2) for every window end j (domain.md section 4 rating
+                // practice: the maximum of each window's RMS current / mean power).
                 for (j, s, q) in prefix.windows(k) {
                     let mean = s / kf;
                     let mean_square = q / kf;

@@ -206,6 +206,15 @@ mod tests {
     }
 
     #[test]
+    fn limits_parse_closed() {
+        let text = r#"{"nominal_v": 825, "umin2_v": 550, "umin1_v": 550, "umax1_v": 990, "umax2_v": 1100}"#;
+        let l: SupplyVoltageLimits = crate::input::parse_str("l.json", text).unwrap();
+        assert_eq!(l.umax2_v, 1100.0);
+        let bad = r#"{"nominal_v": 825, "umin2_v": 550, "umin1_v": 550, "umax1_v": 990, "umax2_v": 1100, "umax3_v": 1200}"#;
+        assert!(crate::input::parse_str::<SupplyVoltageLimits>("l.json", bad).is_err());
+    }
+
+    #[test]
     fn limits_validation() {
         let l = SupplyVoltageLimits {
             nominal_v: 1500.0,
