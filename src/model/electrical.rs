@@ -20,6 +20,7 @@ use std::collections::HashSet;
 
 use super::network::{Network, Position, unique_ids};
 use crate::input::Problems;
+use crate::metrics::{DutyClass, validate_duty_classes};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -45,6 +46,10 @@ pub struct Electrical {
     /// The medium-voltage DC grid that feeds `mvdc_converter` substations.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mvdc: Option<MvdcGrid>,
+    /// Rectifier duty classes the substations may name, besides the built-in "VI"
+    /// (IEC 60146-1-1 / EN 50328: 100 % continuous, 150 % for 2 h, 300 % for 1 min).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub duty_classes: Vec<DutyClass>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -80,7 +85,8 @@ pub struct SubstationSpec {
     /// Rated continuous DC current (kA), for the rating assessment.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rated_current_ka: Option<f64>,
-    /// Duty class of the rectifier (e.g. "VI", IEC 60146-1-1 / EN 50328).
+    /// Duty class of the rectifier: "VI" (IEC 60146-1-1 / EN 50328, the default) or
+    /// the name of one of `duty_classes`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub duty_class: Option<String>,
     /// Feeding points on the contact lines; the return is taken from the rails there.
@@ -221,6 +227,15 @@ impl SupplySpec {
 }
 
 impl Electrical {
+    /// The duty class named `name` ("VI" built in, unless redefined here).
+    pub fn duty_class(&self, name: &str) -> Option<DutyClass> {
+        self.duty_classes
+            .iter()
+            .find(|c| c.name == name)
+            .cloned()
+            .or_else(|| (name == "VI").then(DutyClass::class_vi))
+    }
+
     /// Contact line and rail resistance of `track` (ohm/km).
     pub fn conductors_of(&self, track: &str) -> (f64, f64) {
         let o = self.track_conductors.iter().find(|c| c.track == track);
@@ -279,10 +294,24 @@ impl Electrical {
             .iter()
             .flat_map(|g| g.nodes.iter().map(|n| n.id.as_str()))
             .collect();
+        p.field("duty_classes", |p| {
+            validate_duty_classes(&self.duty_classes, p)
+        });
         p.non_empty("substations", &self.substations);
         p.field("substations", |p| {
             for (i, s) in self.substations.iter().enumerate() {
-                p.index(i, |p| validate_substation(s, net, &mvdc_nodes, p));
+                p.index(i, |p| {
+                    validate_substation(s, net, &mvdc_nodes, p);
+                    if let Some(c) = &s.duty_class
+                        && self.duty_class(c).is_none()
+                    {
+                        p.error(
+                            "duty_class",
+                            format!("{c:?}"),
+                            "must be \"VI\" or the name of one of electrical.duty_classes",
+                        );
+                    }
+                });
             }
         });
         p.field("ties", |p| {

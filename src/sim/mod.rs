@@ -12,12 +12,16 @@
 mod tests;
 
 use crate::dynamics::TrainParams;
+use crate::metrics::{MeanUsefulVoltage, VoltageEnvelope};
 use crate::powerflow::{
     PowerFlowSolution, PowerFlowSolver, SolverParameters, TrainElectricalLimits,
 };
 use crate::supply::{SourceRef, SupplyStep, SupplySystem, TrainAt, train_limits};
 use crate::traffic::sim::{PowerSupply, SupplyDemand};
 use serde::Serialize;
+
+/// Width of the chainage bins of the voltage envelope (m).
+pub const ENVELOPE_BIN_M: f64 = 100.0;
 
 /// Energy flows of a run or of one train (J). Balance (see [`EnergyBook::residual_j`]):
 /// `source + regen_fed = traction + conductor + substation_internal + inversion +
@@ -89,7 +93,7 @@ impl EnergyBook {
 }
 
 /// What one service asked for and got (J, V).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TrainSupplyRecord {
     /// Energy requested while drawing (traction and auxiliaries).
     pub requested_j: f64,
@@ -105,6 +109,11 @@ pub struct TrainSupplyRecord {
     pub max_voltage_v: f64,
     /// Steps on the line (running or dwelling).
     pub steps: u64,
+    /// Time of its first step on the line (s).
+    pub first_time_s: f64,
+    /// Pantograph voltage at each of its steps (V), from `first_time_s` on.
+    #[serde(skip)]
+    pub voltage_v: Vec<f32>,
 }
 
 impl Default for TrainSupplyRecord {
@@ -119,6 +128,8 @@ impl Default for TrainSupplyRecord {
             min_voltage_v: f64::INFINITY,
             max_voltage_v: f64::NEG_INFINITY,
             steps: 0,
+            first_time_s: f64::NAN,
+            voltage_v: Vec::new(),
         }
     }
 }
@@ -137,7 +148,7 @@ pub struct TrainSample {
 }
 
 /// Everything booked over a run.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct SupplyRecord {
     pub step_s: f64,
     /// Time of each solved step (s after midnight).
@@ -153,6 +164,10 @@ pub struct SupplyRecord {
     pub trains: Vec<TrainSupplyRecord>,
     /// Every train at every solved step, when [`ElectricalSupply::keep_train_samples`].
     pub train_samples: Vec<TrainSample>,
+    /// EN 50388 mean useful voltage by (service, feeding zone of the supply system).
+    pub useful_voltage: MeanUsefulVoltage<usize, usize>,
+    /// Lowest and highest pantograph voltage per chainage bin of each track (index).
+    pub envelope: VoltageEnvelope<usize>,
     pub steps_in_collapse: u64,
     pub max_kcl_residual_a: f64,
     pub max_balance_error: f64,
@@ -188,6 +203,8 @@ impl ElectricalSupply {
             .collect();
         let n_subs = system.substations.len();
         let record = SupplyRecord {
+            step_s: 0.0,
+            times_s: Vec::new(),
             substation_power_w: vec![Vec::new(); n_subs],
             substation_current_a: vec![Vec::new(); n_subs],
             feeder_current_a: system
@@ -195,8 +212,15 @@ impl ElectricalSupply {
                 .iter()
                 .map(|s| vec![Vec::new(); s.feeders.len()])
                 .collect(),
+            energy: EnergyBook::default(),
             trains: vec![TrainSupplyRecord::default(); services],
-            ..SupplyRecord::default()
+            train_samples: Vec::new(),
+            useful_voltage: MeanUsefulVoltage::new(),
+            envelope: VoltageEnvelope::new(ENVELOPE_BIN_M).expect("positive bin width"),
+            steps_in_collapse: 0,
+            max_kcl_residual_a: 0.0,
+            max_balance_error: 0.0,
+            newton_iterations: 0,
         };
         Self {
             step: system.workspace(),
@@ -265,7 +289,17 @@ impl ElectricalSupply {
             }
         }
         for (d, r) in demands.iter().zip(&sol.trains) {
+            let zone = self.system.zone_of(d.track, d.chainage_m);
+            // Finite by the solver's checks; a failure here would be a solver bug.
+            let _ = rec
+                .useful_voltage
+                .add(&d.service, &zone, r.voltage_v, r.current_a, dt);
+            let _ = rec.envelope.add(&d.track, d.chainage_m, r.voltage_v);
             let t = &mut rec.trains[d.service];
+            if t.steps == 0 {
+                t.first_time_s = time_s;
+            }
+            t.voltage_v.push(r.voltage_v as f32);
             t.steps += 1;
             t.min_voltage_v = t.min_voltage_v.min(r.voltage_v);
             t.max_voltage_v = t.max_voltage_v.max(r.voltage_v);

@@ -1,14 +1,30 @@
 //! The electrical results of a study run: substation loading, pantograph voltages and
 //! where the energy went, as summary figures, CSV tables and SVG plots.
 
-use crate::model::{Network, SupplySpec};
-use crate::report::{self, Chart, ReportError, Series};
+use crate::metrics::{
+    CurrentSummary, DutyClass, MetricsError, PowerSummary, RatingAssessment, Series,
+    SubstationRating, SupplyVoltageLimits, VoltageCompliance, ZoneUsefulVoltage, assess_rating,
+    windows_for_classes,
+};
+use crate::model::{Electrical, Network, SubstationSpec, SupplySpec};
+use crate::report::{self, Chart, ReportError};
 use crate::sim::{ElectricalSupply, SupplyRecord};
+use crate::supply::{PlacedSubstation, SupplySystem};
 use crate::traffic::sim::TrafficResult;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 const J_PER_KWH: f64 = 3.6e6;
+
+/// Trailing windows of the loading figures (s): issue 5's list plus 3 h, so that the
+/// continuous rating is tested over a longer window than class VI's 2-h overload.
+pub const RATING_WINDOWS_S: [f64; 8] = [1.0, 60.0, 300.0, 900.0, 1800.0, 3600.0, 7200.0, 10800.0];
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FeederSummary {
+    pub id: String,
+    pub current: CurrentSummary,
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SubstationSummary {
@@ -16,19 +32,41 @@ pub struct SubstationSummary {
     pub name: String,
     pub kind: &'static str,
     pub in_service: bool,
-    /// Energy delivered into the line at the busbar.
-    pub energy_delivered_kwh: f64,
-    /// Energy taken back from the line (reversible substations, converters).
-    pub energy_taken_back_kwh: f64,
-    pub peak_power_kw: f64,
-    pub mean_power_kw: f64,
-    pub peak_current_a: f64,
-    /// RMS busbar current over the whole run.
-    pub rms_current_a: f64,
+    pub duty_class: String,
+    /// Busbar power: energy delivered and taken back, peak, mean, trailing windows.
+    pub power: PowerSummary,
+    /// Busbar current: peak, RMS, trailing RMS windows.
+    pub current: CurrentSummary,
+    /// The worst windows against the rating and duty class (when a rating is given).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub rated_power_kw: Option<f64>,
+    pub rating: Option<RatingAssessment>,
+    pub feeders: Vec<FeederSummary>,
+}
+
+/// EN 50163 compliance and EN 50388 mean useful voltage of the run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VoltageSummary {
+    /// EN 50163 limits for the nominal voltage (absent for a non-standard nominal).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub rated_current_a: Option<f64>,
+    pub limits: Option<SupplyVoltageLimits>,
+    pub min_pantograph_voltage_v: f64,
+    /// The service that saw the minimum.
+    pub min_voltage_service: String,
+    pub max_pantograph_voltage_v: f64,
+    /// Train-seconds below Umin1 and above Umax1 / Umax2, over all services.
+    pub train_time_below_umin1_s: f64,
+    pub train_time_above_umax1_s: f64,
+    pub train_time_above_umax2_s: f64,
+    /// Services that went below Umin1 at some step.
+    pub services_below_umin1: usize,
+    /// Longest continuous stay of one train above Umax1 (s) and whether it is within
+    /// the 5 min of EN 50163 (unverified).
+    pub longest_above_umax1_s: f64,
+    pub longest_above_umax1_within_limit: bool,
+    /// EN 50388 mean useful voltage: the lowest of any train, and per feeding zone.
+    pub min_train_mean_useful_voltage_v: Option<f64>,
+    pub min_train_mean_useful_voltage_service: String,
+    pub zones: Vec<ZoneUsefulVoltage<String>>,
 }
 
 /// Where the energy went (kWh). Regenerated energy splits exactly into
@@ -69,10 +107,7 @@ pub struct ElectricalSummary {
     pub nominal_voltage_v: f64,
     pub outages: Vec<String>,
     pub substations: Vec<SubstationSummary>,
-    pub min_pantograph_voltage_v: f64,
-    /// The service that saw the minimum.
-    pub min_voltage_service: String,
-    pub max_pantograph_voltage_v: f64,
+    pub voltage: VoltageSummary,
     pub energy: EnergySummary,
     pub steps_solved: usize,
     pub steps_in_voltage_collapse: u64,
@@ -94,60 +129,31 @@ pub fn summarise_supply(
     supply: &ElectricalSupply,
     network: &Network,
     traffic: &TrafficResult,
-) -> ElectricalSummary {
+) -> Result<ElectricalSummary, MetricsError> {
     let rec = &supply.record;
     let sys = supply.system();
     let el = network.electrical.as_ref().expect("supply has data");
-    let dt = rec.step_s;
     let n = rec.times_s.len().max(1) as f64;
+    let start_s = rec.times_s.first().copied().unwrap_or(0.0);
     let substations = sys
         .substations
         .iter()
         .zip(&el.substations)
         .enumerate()
-        .map(|(k, (s, spec))| {
-            let p = &rec.substation_power_w[k];
-            let i = &rec.substation_current_a[k];
-            SubstationSummary {
-                id: s.id.clone(),
-                name: s.name.clone(),
-                kind: kind_name(&spec.supply),
-                in_service: !s.out_of_service,
-                energy_delivered_kwh: p.iter().map(|x| x.max(0.0)).sum::<f64>() * dt / J_PER_KWH,
-                energy_taken_back_kwh: p.iter().map(|x| (-x).max(0.0)).sum::<f64>() * dt
-                    / J_PER_KWH,
-                peak_power_kw: p.iter().copied().fold(0.0, f64::max) / 1e3,
-                mean_power_kw: p.iter().sum::<f64>() / n / 1e3,
-                peak_current_a: i.iter().copied().fold(0.0, f64::max),
-                rms_current_a: (i.iter().map(|x| x * x).sum::<f64>() / n).sqrt(),
-                rated_power_kw: s.rated_power_w.map(|w| w / 1e3),
-                rated_current_a: s.rated_current_a,
-            }
-        })
-        .collect();
-    let (mut vmin, mut vmax, mut who) = (f64::INFINITY, f64::NEG_INFINITY, String::new());
-    for (t, svc) in rec.trains.iter().zip(&traffic.services) {
-        if t.steps > 0 && t.min_voltage_v < vmin {
-            vmin = t.min_voltage_v;
-            who = svc.id.clone();
-        }
-        if t.steps > 0 {
-            vmax = vmax.max(t.max_voltage_v);
-        }
-    }
+        .map(|(k, (s, spec))| substation_summary(rec, k, s, spec, el, start_s))
+        .collect::<Result<Vec<_>, MetricsError>>()?;
+    let voltage = voltage_summary(rec, sys, traffic)?;
     let e = &rec.energy;
     let kwh = |j: f64| j / J_PER_KWH;
     let requested: f64 = rec.trains.iter().map(|t| t.requested_j).sum();
     let residual = e.residual_j() + e.kcl_residual_j;
     let delivered = e.source_j + e.regen_fed_j;
     let train_km = traffic.services.iter().map(|s| s.distance_m).sum::<f64>() / 1e3;
-    ElectricalSummary {
+    Ok(ElectricalSummary {
         nominal_voltage_v: sys.nominal_voltage_v,
         outages: sys.outages.clone(),
         substations,
-        min_pantograph_voltage_v: vmin,
-        min_voltage_service: who,
-        max_pantograph_voltage_v: vmax,
+        voltage,
         energy: EnergySummary {
             substation_source_kwh: kwh(e.source_j),
             train_drawn_kwh: kwh(e.traction_j),
@@ -178,7 +184,135 @@ pub fn summarise_supply(
         max_kcl_residual_a: rec.max_kcl_residual_a,
         max_balance_relative_error: rec.max_balance_error,
         mean_newton_iterations: rec.newton_iterations as f64 / n,
+    })
+}
+
+fn substation_summary(
+    rec: &SupplyRecord,
+    k: usize,
+    s: &PlacedSubstation,
+    spec: &SubstationSpec,
+    el: &Electrical,
+    start_s: f64,
+) -> Result<SubstationSummary, MetricsError> {
+    let dt = rec.step_s;
+    let duty_class = spec.duty_class.clone().unwrap_or_else(|| "VI".into());
+    let class = el
+        .duty_class(&duty_class)
+        .unwrap_or_else(DutyClass::class_vi);
+    let windows = windows_for_classes(&RATING_WINDOWS_S, std::slice::from_ref(&class));
+    let power = PowerSummary::from_series(
+        &Series::new(start_s, dt, &rec.substation_power_w[k])?,
+        &windows,
+    )?;
+    let current = CurrentSummary::from_series(
+        &Series::new(start_s, dt, &rec.substation_current_a[k])?,
+        &windows,
+    )?;
+    let rating = SubstationRating {
+        power_kw: spec.rated_power_kw,
+        current_ka: spec.rated_current_ka,
+    };
+    let rating = if rating.power_kw.is_some() || rating.current_ka.is_some() {
+        Some(assess_rating(
+            &class,
+            &rating,
+            Some(&power),
+            Some(&current),
+        )?)
+    } else {
+        None
+    };
+    let feeders = s
+        .feeders
+        .iter()
+        .zip(&rec.feeder_current_a[k])
+        .map(|((id, _), i)| {
+            Ok(FeederSummary {
+                id: id.clone(),
+                current: CurrentSummary::from_series(&Series::new(start_s, dt, i)?, &windows)?,
+            })
+        })
+        .collect::<Result<_, MetricsError>>()?;
+    Ok(SubstationSummary {
+        id: s.id.clone(),
+        name: s.name.clone(),
+        kind: kind_name(&spec.supply),
+        in_service: !s.out_of_service,
+        duty_class,
+        power,
+        current,
+        rating,
+        feeders,
+    })
+}
+
+fn voltage_summary(
+    rec: &SupplyRecord,
+    sys: &SupplySystem,
+    traffic: &TrafficResult,
+) -> Result<VoltageSummary, MetricsError> {
+    let limits = SupplyVoltageLimits::for_nominal(sys.nominal_voltage_v);
+    let mut v = VoltageSummary {
+        limits: limits.clone(),
+        min_pantograph_voltage_v: f64::INFINITY,
+        min_voltage_service: String::new(),
+        max_pantograph_voltage_v: f64::NEG_INFINITY,
+        train_time_below_umin1_s: 0.0,
+        train_time_above_umax1_s: 0.0,
+        train_time_above_umax2_s: 0.0,
+        services_below_umin1: 0,
+        longest_above_umax1_s: 0.0,
+        longest_above_umax1_within_limit: true,
+        min_train_mean_useful_voltage_v: None,
+        min_train_mean_useful_voltage_service: String::new(),
+        zones: Vec::new(),
+    };
+    let mut samples: Vec<f64> = Vec::new();
+    for (t, svc) in rec.trains.iter().zip(&traffic.services) {
+        if t.steps == 0 {
+            continue;
+        }
+        if t.min_voltage_v < v.min_pantograph_voltage_v {
+            v.min_pantograph_voltage_v = t.min_voltage_v;
+            v.min_voltage_service = svc.id.clone();
+        }
+        v.max_pantograph_voltage_v = v.max_pantograph_voltage_v.max(t.max_voltage_v);
+        if let Some(limits) = &limits {
+            samples.clear();
+            samples.extend(t.voltage_v.iter().map(|&x| f64::from(x)));
+            let c = VoltageCompliance::from_series(
+                &Series::new(t.first_time_s, rec.step_s, &samples)?,
+                limits,
+            )?;
+            v.train_time_below_umin1_s += c.time_below_umin1_s;
+            v.train_time_above_umax1_s += c.time_above_umax1_s;
+            v.train_time_above_umax2_s += c.time_above_umax2_s;
+            v.services_below_umin1 += usize::from(c.time_below_umin1_s > 0.0);
+            v.longest_above_umax1_s = v.longest_above_umax1_s.max(c.longest_above_umax1_s);
+            v.longest_above_umax1_within_limit &= c.longest_above_umax1_within_limit;
+        }
     }
+    for t in rec.useful_voltage.per_train() {
+        if let Some(u) = t.mean_useful_voltage_v
+            && v.min_train_mean_useful_voltage_v.is_none_or(|m| u < m)
+        {
+            v.min_train_mean_useful_voltage_v = Some(u);
+            v.min_train_mean_useful_voltage_service = traffic.services[t.train].id.clone();
+        }
+    }
+    v.zones = rec
+        .useful_voltage
+        .per_zone()
+        .into_iter()
+        .map(|z| ZoneUsefulVoltage {
+            zone: sys.zone_names[z.zone].clone(),
+            mean_useful_voltage_v: z.mean_useful_voltage_v,
+            trains: z.trains,
+            traction_time_s: z.traction_time_s,
+        })
+        .collect();
+    Ok(v)
 }
 
 #[derive(Serialize)]
@@ -193,30 +327,172 @@ struct TrainRow<'a> {
     regen_burned_kwh: f64,
     min_voltage_v: Option<f64>,
     max_voltage_v: Option<f64>,
+    mean_useful_voltage_v: Option<f64>,
 }
 
-/// Writes `substations.csv`, `trains.csv`, `substation_power.svg` and
+#[derive(Serialize)]
+struct EnvelopeCsvRow<'a> {
+    track: &'a str,
+    chainage_start_m: f64,
+    chainage_end_m: f64,
+    min_voltage_v: f64,
+    max_voltage_v: f64,
+    samples: u64,
+}
+
+/// Seconds as a short label: "1 s", "5 min", "2 h".
+fn window_label(s: f64) -> String {
+    if s >= 3600.0 && s % 3600.0 == 0.0 {
+        format!("{} h", s / 3600.0)
+    } else if s >= 60.0 && s % 60.0 == 0.0 {
+        format!("{} min", s / 60.0)
+    } else {
+        format!("{s} s")
+    }
+}
+
+/// `substations.csv`: one row per substation, then one per feeder, with the trailing
+/// window maxima as columns.
+fn substation_rows(summary: &ElectricalSummary) -> Vec<Vec<String>> {
+    let windows: Vec<f64> = summary
+        .substations
+        .first()
+        .map(|s| s.current.windows.iter().map(|w| w.duration_s).collect())
+        .unwrap_or_default();
+    let mut header: Vec<String> = [
+        "element",
+        "substation",
+        "kind",
+        "in_service",
+        "energy_delivered_kwh",
+        "energy_returned_kwh",
+        "peak_power_kw",
+        "mean_power_kw",
+        "peak_current_a",
+        "rms_current_a",
+    ]
+    .map(String::from)
+    .to_vec();
+    for w in &windows {
+        header.push(format!(
+            "max_rms_current_{}_a",
+            window_label(*w).replace(' ', "")
+        ));
+    }
+    for w in &windows {
+        header.push(format!(
+            "max_mean_power_{}_kw",
+            window_label(*w).replace(' ', "")
+        ));
+    }
+    header.extend(
+        [
+            "rated_power_kw",
+            "rated_current_a",
+            "duty_class",
+            "utilisation",
+            "governing_level",
+            "verdict",
+        ]
+        .map(String::from),
+    );
+    let f = |x: f64| format!("{x:.3}");
+    let mut rows = vec![header];
+    for s in &summary.substations {
+        let mut row = vec![
+            s.id.clone(),
+            s.id.clone(),
+            s.kind.to_string(),
+            s.in_service.to_string(),
+            f(s.power.energy_delivered_kwh),
+            f(s.power.energy_returned_kwh),
+            f(s.power.peak_power_kw),
+            f(s.power.mean_power_kw),
+            f(s.current.peak_current_a),
+            f(s.current.rms_current_a),
+        ];
+        row.extend(s.current.windows.iter().map(|w| f(w.max_rms_current_a)));
+        row.extend(s.power.windows.iter().map(|w| f(w.max_mean_power_kw)));
+        let r = s.rating.as_ref();
+        row.extend([
+            r.and_then(|r| r.rated_power_kw).map_or(String::new(), f),
+            r.and_then(|r| r.rated_current_a).map_or(String::new(), f),
+            s.duty_class.clone(),
+            r.map_or(String::new(), |r| f(r.governing.utilisation)),
+            r.map_or(String::new(), governing_label),
+            r.map_or(String::new(), |r| verdict(r.pass).to_string()),
+        ]);
+        rows.push(row);
+        for fd in &s.feeders {
+            let c = &fd.current;
+            let mut row = vec![
+                fd.id.clone(),
+                s.id.clone(),
+                "feeder".into(),
+                s.in_service.to_string(),
+                String::new(),
+                String::new(),
+                String::new(),
+                String::new(),
+                f(c.peak_current_a),
+                f(c.rms_current_a),
+            ];
+            row.extend(c.windows.iter().map(|w| f(w.max_rms_current_a)));
+            row.extend(windows.iter().map(|_| String::new()));
+            row.extend((0..6).map(|_| String::new()));
+            rows.push(row);
+        }
+    }
+    rows
+}
+
+fn verdict(pass: bool) -> &'static str {
+    if pass { "pass" } else { "FAIL" }
+}
+
+fn governing_label(r: &RatingAssessment) -> String {
+    let g = &r.governing;
+    let what = match g.quantity {
+        crate::metrics::RatedQuantity::MeanPower => "mean power",
+        crate::metrics::RatedQuantity::RmsCurrent => "RMS current",
+    };
+    match g.duration_s {
+        Some(d) => format!("{} % for {} ({what})", g.load_pct, window_label(d)),
+        None => format!("continuous over {} ({what})", window_label(g.window_s)),
+    }
+}
+
+/// Writes `substations.csv`, `trains.csv`, `voltage_envelope.csv`, `zones.csv` and the
+/// plots `substation_power.svg`, `load_duration.svg`, `voltage_envelope.svg` and
 /// `pantograph_voltage.svg` into `dir`; returns the paths.
 pub fn write_electrical_outputs(
     supply: &ElectricalSupply,
     summary: &ElectricalSummary,
     traffic: &TrafficResult,
+    network: &Network,
     dir: &Path,
 ) -> Result<Vec<PathBuf>, ReportError> {
+    let rec = &supply.record;
     let mut written = Vec::new();
     let mut out = |name: &str| {
         let p = dir.join(name);
         written.push(p.clone());
         p
     };
-    report::write_csv_atomic(&out("substations.csv"), summary.substations.iter())?;
+    report::write_csv_atomic(&out("substations.csv"), substation_rows(summary))?;
     let kwh = |j: f64| j / J_PER_KWH;
-    let rows = supply
-        .record
+    let useful: std::collections::HashMap<usize, Option<f64>> = rec
+        .useful_voltage
+        .per_train()
+        .into_iter()
+        .map(|t| (t.train, t.mean_useful_voltage_v))
+        .collect();
+    let rows = rec
         .trains
         .iter()
         .zip(&traffic.services)
-        .map(|(t, s)| TrainRow {
+        .enumerate()
+        .map(|(k, (t, s))| TrainRow {
             service: &s.id,
             steps_on_line: t.steps,
             requested_kwh: kwh(t.requested_j),
@@ -227,16 +503,36 @@ pub fn write_electrical_outputs(
             regen_burned_kwh: kwh(t.burned_j),
             min_voltage_v: (t.steps > 0).then_some(t.min_voltage_v),
             max_voltage_v: (t.steps > 0).then_some(t.max_voltage_v),
+            mean_useful_voltage_v: useful.get(&k).copied().flatten(),
         });
     report::write_csv_atomic(&out("trains.csv"), rows)?;
+    let envelope = rec.envelope.rows();
+    let rows = envelope.iter().map(|r| EnvelopeCsvRow {
+        track: &network.tracks[r.track].id,
+        chainage_start_m: r.chainage_start_m,
+        chainage_end_m: r.chainage_end_m,
+        min_voltage_v: r.min_voltage_v,
+        max_voltage_v: r.max_voltage_v,
+        samples: r.samples,
+    });
+    report::write_csv_atomic(&out("voltage_envelope.csv"), rows)?;
+    report::write_csv_atomic(&out("zones.csv"), summary.voltage.zones.iter())?;
     report::write_svg_atomic(
         &out("substation_power.svg"),
-        &substation_power_chart(&supply.record, summary),
+        &substation_power_chart(rec, summary),
     )?;
-    if !supply.record.train_samples.is_empty() {
+    report::write_svg_atomic(
+        &out("load_duration.svg"),
+        &load_duration_chart(rec, summary),
+    )?;
+    report::write_svg_atomic(
+        &out("voltage_envelope.svg"),
+        &envelope_chart(&envelope, network, summary),
+    )?;
+    if !rec.train_samples.is_empty() {
         report::write_svg_atomic(
             &out("pantograph_voltage.svg"),
-            &voltage_chart(&supply.record, summary, traffic),
+            &voltage_chart(rec, summary, traffic),
         )?;
     }
     Ok(written)
@@ -248,8 +544,7 @@ fn substation_power_chart(rec: &SupplyRecord, summary: &ElectricalSummary) -> Ch
     let per_bin = ((60.0 / rec.step_s).round() as usize).max(1);
     let mut chart = Chart::new("Substation power (60 s means)", "time (h)", "power (MW)");
     for (k, s) in summary.substations.iter().enumerate() {
-        let p = &rec.substation_power_w[k];
-        let points = p
+        let points = rec.substation_power_w[k]
             .chunks(per_bin)
             .enumerate()
             .map(|(b, c)| {
@@ -257,7 +552,72 @@ fn substation_power_chart(rec: &SupplyRecord, summary: &ElectricalSummary) -> Ch
                 (t / 3600.0, c.iter().sum::<f64>() / c.len() as f64 / 1e6)
             })
             .collect();
-        chart = chart.with_series(Series::line(s.id.clone(), points));
+        chart = chart.with_series(report::Series::line(s.id.clone(), points));
+    }
+    chart
+}
+
+/// Load-duration curve of each substation's power.
+fn load_duration_chart(rec: &SupplyRecord, summary: &ElectricalSummary) -> Chart {
+    let mut chart = Chart::new(
+        "Substation load-duration curves",
+        "share of time (%)",
+        "power (MW)",
+    );
+    let start_s = rec.times_s.first().copied().unwrap_or(0.0);
+    for (k, s) in summary.substations.iter().enumerate() {
+        let Ok(series) = Series::new(start_s, rec.step_s, &rec.substation_power_w[k]) else {
+            continue;
+        };
+        let Ok(curve) = crate::metrics::power_duration_curve(&series, 200) else {
+            continue;
+        };
+        let points = curve
+            .iter()
+            .map(|p| (100.0 * p.time_fraction, p.power_kw / 1e3))
+            .collect();
+        chart = chart.with_series(report::Series::line(s.id.clone(), points));
+    }
+    chart
+}
+
+/// Lowest and highest pantograph voltage along each track with trains on it.
+fn envelope_chart(
+    rows: &[crate::metrics::EnvelopeRow<usize>],
+    network: &Network,
+    summary: &ElectricalSummary,
+) -> Chart {
+    let mut chart = Chart::new(
+        "Pantograph voltage envelope along the line",
+        "chainage (km)",
+        "voltage (V)",
+    );
+    let mut tracks: Vec<usize> = rows.iter().map(|r| r.track).collect();
+    tracks.dedup();
+    for t in tracks {
+        let mine: Vec<_> = rows.iter().filter(|r| r.track == t).collect();
+        let mid = |r: &&crate::metrics::EnvelopeRow<usize>| {
+            0.5 * (r.chainage_start_m + r.chainage_end_m) / 1e3
+        };
+        let id = &network.tracks[t].id;
+        chart = chart
+            .with_series(report::Series::line(
+                format!("{id} min"),
+                mine.iter().map(|r| (mid(r), r.min_voltage_v)).collect(),
+            ))
+            .with_series(report::Series::line(
+                format!("{id} max"),
+                mine.iter().map(|r| (mid(r), r.max_voltage_v)).collect(),
+            ));
+    }
+    chart = chart.with_reference_line(
+        format!("nominal {} V", summary.nominal_voltage_v),
+        summary.nominal_voltage_v,
+    );
+    if let Some(l) = &summary.voltage.limits {
+        chart = chart
+            .with_reference_line(format!("Umin1 {} V", l.umin1_v), l.umin1_v)
+            .with_reference_line(format!("Umax1 {} V", l.umax1_v), l.umax1_v);
     }
     chart
 }
@@ -268,10 +628,11 @@ fn voltage_chart(
     summary: &ElectricalSummary,
     traffic: &TrafficResult,
 ) -> Chart {
+    let who = &summary.voltage.min_voltage_service;
     let service = traffic
         .services
         .iter()
-        .position(|s| s.id == summary.min_voltage_service)
+        .position(|s| s.id == *who)
         .unwrap_or(0);
     let points = rec
         .train_samples
@@ -279,58 +640,84 @@ fn voltage_chart(
         .filter(|s| s.service == service)
         .map(|s| (s.time_s / 3600.0, s.voltage_v))
         .collect();
-    let nominal = summary.nominal_voltage_v;
-    let (t0, t1) = rec
-        .times_s
-        .first()
-        .zip(rec.times_s.last())
-        .map_or((0.0, 1.0), |(a, b)| (*a / 3600.0, *b / 3600.0));
     Chart::new(
-        format!(
-            "Pantograph voltage of {} (lowest minimum)",
-            summary.min_voltage_service
-        ),
+        format!("Pantograph voltage of {who} (lowest minimum)"),
         "time (h)",
         "voltage (V)",
     )
-    .with_series(Series::line(summary.min_voltage_service.clone(), points))
-    .with_series(Series::line(
-        format!("nominal {nominal} V"),
-        vec![(t0, nominal), (t1, nominal)],
-    ))
+    .with_series(report::Series::line(who.clone(), points))
+    .with_reference_line(
+        format!("nominal {} V", summary.nominal_voltage_v),
+        summary.nominal_voltage_v,
+    )
 }
 
-/// The electrical summary as a compact table for the terminal.
+/// The electrical summary as a compact table for the terminal: per substation energy,
+/// peak, worst RMS window against its rating and the verdict; then voltages and
+/// where the energy went.
 pub fn format_electrical_summary(e: &ElectricalSummary) -> String {
     let mut s = String::new();
     s.push_str(&format!(
-        "\n  {:<10} {:>12} {:>10} {:>10} {:>10} {:>10}\n",
-        "substation", "energy (kWh)", "peak (kW)", "mean (kW)", "Irms (A)", "Ipeak (A)"
+        "\n  {:<8} {:>10} {:>9} {:>9} {:>10} {:>7}  {:<34} {}\n",
+        "substation", "kWh", "peak kW", "Irms A", "rated A", "use", "governing", "verdict"
     ));
     for x in &e.substations {
         if !x.in_service {
             s.push_str(&format!("  {:<10} out of service\n", x.id));
             continue;
         }
+        let (rated, util, gov, ver) = match &x.rating {
+            Some(r) => (
+                r.rated_current_a.map_or("-".into(), |a| format!("{a:.0}")),
+                format!("{:.0} %", 100.0 * r.governing.utilisation),
+                governing_label(r),
+                verdict(r.pass),
+            ),
+            None => ("-".into(), "-".into(), "no rating given".into(), "-"),
+        };
         s.push_str(&format!(
-            "  {:<10} {:>12.0} {:>10.0} {:>10.0} {:>10.0} {:>10.0}\n",
+            "  {:<10} {:>10.0} {:>9.0} {:>9.0} {:>10} {:>7}  {:<34} {}\n",
             x.id,
-            x.energy_delivered_kwh,
-            x.peak_power_kw,
-            x.mean_power_kw,
-            x.rms_current_a,
-            x.peak_current_a
+            x.power.energy_delivered_kwh,
+            x.power.peak_power_kw,
+            x.current.rms_current_a,
+            rated,
+            util,
+            gov,
+            ver
         ));
     }
     let en = &e.energy;
-    let mut line = |k: &str, v: String| s.push_str(&format!("  {k:<28} {v}\n"));
+    let v = &e.voltage;
+    let mut line = |k: &str, val: String| s.push_str(&format!("  {k:<28} {val}\n"));
     line(
         "pantograph voltage",
         format!(
-            "min {:.0} V ({}), max {:.0} V",
-            e.min_pantograph_voltage_v, e.min_voltage_service, e.max_pantograph_voltage_v
+            "min {:.0} V ({}), max {:.0} V; {:.0} train-s below Umin1, {:.0} train-s above Umax1",
+            v.min_pantograph_voltage_v,
+            v.min_voltage_service,
+            v.max_pantograph_voltage_v,
+            v.train_time_below_umin1_s,
+            v.train_time_above_umax1_s
         ),
     );
+    if let Some(u) = v.min_train_mean_useful_voltage_v {
+        let zone = v
+            .zones
+            .iter()
+            .filter_map(|z| Some((z.mean_useful_voltage_v?, &z.zone)))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        line(
+            "mean useful voltage",
+            format!(
+                "lowest train {u:.0} V ({}){}",
+                v.min_train_mean_useful_voltage_service,
+                zone.map_or(String::new(), |(z, id)| format!(
+                    ", lowest zone {z:.0} V ({id})"
+                ))
+            ),
+        );
+    }
     line(
         "substations",
         format!(

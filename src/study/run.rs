@@ -33,6 +33,8 @@ pub enum StudyError {
     Report(#[from] ReportError),
     #[error("power supply: {0}")]
     Supply(#[from] SupplyError),
+    #[error("metrics: {0}")]
+    Metrics(#[from] crate::metrics::MetricsError),
 }
 
 /// The headline figures of a study run; units in the names.
@@ -146,7 +148,8 @@ pub fn run_study(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<Stud
     let mut summary = summarise(&study.study, &settings, &result);
     summary.electrical = supply
         .as_ref()
-        .map(|s| summarise_supply(s, &study.network, &result));
+        .map(|s| summarise_supply(s, &study.network, &result))
+        .transpose()?;
     let metrics_s = clock.elapsed().as_secs_f64() - load_s - traffic_s;
     Ok(StudyRun {
         study,
@@ -301,7 +304,11 @@ pub fn write_study_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, R
     }
     if let (Some(supply), Some(summary)) = (&run.supply, &run.summary.electrical) {
         written.extend(crate::study::electrical::write_electrical_outputs(
-            supply, summary, r, dir,
+            supply,
+            summary,
+            r,
+            &run.study.network,
+            dir,
         )?);
     }
     Ok(written)

@@ -131,6 +131,18 @@ pub struct SupplySystem {
     order: Vec<usize>,
     /// What each node without trains is, e.g. "UP1 3200 m contact line".
     pub node_labels: Vec<String>,
+    /// Feeding zones (EN 50388 zones): names, e.g. "SS03-SS04", and per track the
+    /// chainages of its feeding points with the zone after each.
+    pub zone_names: Vec<String>,
+    zones_by_track: Vec<TrackZones>,
+}
+
+/// Zones along one track: `zones[0]` before the first boundary, `zones[k]` after
+/// `boundaries_m[k - 1]`.
+#[derive(Debug, Clone, PartialEq)]
+struct TrackZones {
+    boundaries_m: Vec<f64>,
+    zones: Vec<usize>,
 }
 
 impl SupplySystem {
@@ -220,6 +232,13 @@ impl SupplySystem {
         Ok(())
     }
 
+    /// The feeding zone (index into `zone_names`) at `chainage_m` on track `track`:
+    /// between the nearest feeding substations on either side.
+    pub fn zone_of(&self, track: usize, chainage_m: f64) -> usize {
+        let z = &self.zones_by_track[track];
+        z.zones[z.boundaries_m.partition_point(|&b| b <= chainage_m)]
+    }
+
     pub fn substation(&self, id: &str) -> Option<&PlacedSubstation> {
         self.substations.iter().find(|s| s.id == id)
     }
@@ -264,6 +283,73 @@ fn add_chain(
         }
         prev = Some((x, high, rail));
     }
+}
+
+/// Zones between consecutive feeding substations along each track (feeders on the
+/// tracks joined to its ends included), shared by tracks that lie between the same pair
+/// (both tracks of a double-track line).
+fn feeding_zones(
+    net: &Network,
+    placed: &[PlacedSubstation],
+    el: &Electrical,
+) -> (Vec<String>, Vec<TrackZones>) {
+    let mut names: Vec<String> = Vec::new();
+    let mut zone = |name: String| match names.iter().position(|n| *n == name) {
+        Some(i) => i,
+        None => {
+            names.push(name);
+            names.len() - 1
+        }
+    };
+    let mut out = Vec::new();
+    for t in &net.tracks {
+        // This track and those joined to its ends (whose chainage continues it on a
+        // line with one chainage), so a zone runs on past a track joint.
+        let near = |id: &str| {
+            id == t.id
+                || net.track(id).is_some_and(|u| {
+                    [&u.from_node, &u.to_node]
+                        .iter()
+                        .any(|n| **n == t.from_node || **n == t.to_node)
+                })
+        };
+        let mut feeds: Vec<(f64, &str)> = placed
+            .iter()
+            .zip(&el.substations)
+            .filter(|(p, _)| !p.out_of_service)
+            .flat_map(|(p, spec)| {
+                spec.feeders
+                    .iter()
+                    .filter(|f| near(&f.track) && p.feeders.iter().any(|(id, _)| *id == f.id))
+                    .map(move |f| (f.chainage_m, p.id.as_str()))
+            })
+            .collect();
+        feeds.sort_by(|a, b| a.0.total_cmp(&b.0));
+        feeds.dedup_by(|b, a| a.1 == b.1);
+        if feeds.is_empty() {
+            out.push(TrackZones {
+                boundaries_m: Vec::new(),
+                zones: vec![zone(format!("track {}", t.id))],
+            });
+            continue;
+        }
+        let mut zones = vec![zone(format!("{}-{}", t.from_node, feeds[0].1))];
+        for w in feeds.windows(2) {
+            let (a, b) = if w[0].1 < w[1].1 {
+                (w[0].1, w[1].1)
+            } else {
+                (w[1].1, w[0].1)
+            };
+            zones.push(zone(format!("{a}-{b}")));
+        }
+        let last = feeds[feeds.len() - 1].1;
+        zones.push(zone(format!("{last}-{}", t.to_node)));
+        out.push(TrackZones {
+            boundaries_m: feeds.iter().map(|f| f.0).collect(),
+            zones,
+        });
+    }
+    (names, out)
 }
 
 /// A train's line-voltage limits: the members given in `l`, EN 50163 defaults for
@@ -534,6 +620,7 @@ impl<'a> Builder<'a> {
         let reference = self.node_ids[net.nodes[0].id.as_str()].1;
         self.pf.reference_node = reference;
         self.tie_isolated_parts(reference);
+        let (zone_names, zones_by_track) = feeding_zones(net, &placed, el);
         Ok(SupplySystem {
             nominal_voltage_v,
             base: self.pf,
@@ -542,6 +629,8 @@ impl<'a> Builder<'a> {
             outages,
             order: Vec::new(),
             node_labels: self.labels,
+            zone_names,
+            zones_by_track,
         })
     }
 
