@@ -117,6 +117,19 @@ pub fn traffic_settings(study: &Study) -> TrafficSettings {
 pub fn run_study(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<StudyRun, StudyError> {
     let clock = std::time::Instant::now();
     let study = LoadedStudy::load(path)?;
+    let mut run = run_loaded_study(study, progress)?;
+    run.timings.load_s =
+        clock.elapsed().as_secs_f64() - run.timings.traffic_s - run.timings.metrics_s;
+    Ok(run)
+}
+
+/// Runs a study already loaded (and possibly changed, e.g. by a sweep): traffic with
+/// the power supply when the network has electrical data and the study asks for it.
+pub fn run_loaded_study(
+    study: LoadedStudy,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<StudyRun, StudyError> {
+    let clock = std::time::Instant::now();
     let graph = NetworkGraph::new(&study.network)?;
     let load_s = clock.elapsed().as_secs_f64();
     let stock: Vec<(String, TrainParams)> = study
