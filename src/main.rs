@@ -4,12 +4,27 @@ use clap::{Args, Parser, Subcommand};
 use railflow::input::{self, InputError};
 use railflow::model::InputKind;
 use railflow::report;
+use railflow::study::sweep::{self, Shard, SweepError};
 use railflow::study::train::{self, Coasting, TrainJob, TrainJobError};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Exit code for invalid input or a run that cannot be done (0 ok, 2 usage errors).
 const EXIT_FAILURE: u8 = 1;
+/// Exit code of a sweep stopped by Ctrl-C (128 + SIGINT, as shells report it).
+const EXIT_INTERRUPTED: u8 = 130;
+
+/// Set by the first Ctrl-C of a sweep.
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Failure with its exit code.
+struct Failure(u8, String);
+
+impl From<String> for Failure {
+    fn from(message: String) -> Self {
+        Failure(EXIT_FAILURE, message)
+    }
+}
 
 #[derive(Parser)]
 #[command(
@@ -53,6 +68,34 @@ enum Command {
         /// Write the full result (every node voltage) as JSON here.
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Run the scenarios of a sweep file (all, or one shard of them) in parallel.
+    Sweep {
+        /// Sweep file: a base study and the dimensions to vary.
+        file: PathBuf,
+        /// Results folder (default: results/<sweep file name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores, or RAYON_NUM_THREADS).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Run only shard I of N (0-based, scenarios s with s % N == I) and write its part
+        /// file; default from SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT, or
+        /// JOB_COMPLETION_INDEX/RAILFLOW_SHARDS. Combine the parts with `railflow merge`.
+        #[arg(long)]
+        shard: Option<Shard>,
+    },
+    /// Combine the part files of a sharded sweep into its results.
+    Merge {
+        /// Results folders (or their parts/ folders) holding part files of one sweep.
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        /// Results folder (default: results/<sweep file name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Aggregate what is there even when scenarios are missing.
+        #[arg(long)]
+        allow_missing: bool,
     },
     /// Write the JSON Schema of every input kind.
     Schema {
@@ -112,14 +155,213 @@ fn main() -> ExitCode {
             out,
         } => snapshot(&network, &trains, out.as_deref()),
         Command::Schema { out } => schema(&out),
+        Command::Sweep {
+            file,
+            out,
+            threads,
+            shard,
+        } => {
+            return finish(run_sweep(&file, out, threads, shard));
+        }
+        Command::Merge {
+            parts,
+            out,
+            allow_missing,
+        } => merge(&parts, out, allow_missing),
     };
+    finish(outcome.map_err(Failure::from))
+}
+
+fn finish(outcome: Result<(), Failure>) -> ExitCode {
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
+        Err(Failure(code, message)) => {
             eprintln!("{message}");
-            ExitCode::from(EXIT_FAILURE)
+            ExitCode::from(code)
         }
     }
+}
+
+fn sweep_error(e: SweepError) -> String {
+    match e {
+        SweepError::Input(e) => input::render(&e),
+        other => {
+            let mut message = format!("error: {other}");
+            let mut source = std::error::Error::source(&other);
+            while let Some(cause) = source {
+                message.push_str(&format!(": {cause}"));
+                source = cause.source();
+            }
+            message
+        }
+    }
+}
+
+/// Progress of a sweep: an indicatif bar on a terminal, else a line every 10 s.
+fn sweep_progress(label: String) -> impl Fn(sweep::Progress) + Sync {
+    use std::io::IsTerminal;
+    use std::sync::Mutex;
+    use std::time::{Duration, Instant};
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {prefix} {pos}/{len} scenarios [{bar:40}] {per_sec} ETA {eta} {msg}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(label.clone());
+        bar
+    });
+    let last: Mutex<Option<(Instant, Instant)>> = Mutex::new(None);
+    move |p: sweep::Progress| {
+        if let Some(bar) = &bar {
+            if bar.length() != Some(p.total) {
+                bar.set_length(p.total);
+                bar.set_position(p.done);
+                bar.reset_eta();
+            }
+            bar.set_position(p.done);
+            if p.failed > 0 {
+                bar.set_message(format!("({} failed)", p.failed));
+            }
+            if p.done == p.total {
+                bar.finish_and_clear();
+            }
+            return;
+        }
+        let mut last = last.lock().unwrap_or_else(|e| e.into_inner());
+        let now = Instant::now();
+        let (start, shown) = *last.get_or_insert((now, now - Duration::from_secs(60)));
+        if now - shown < Duration::from_secs(10) && p.done != p.total {
+            return;
+        }
+        *last = Some((start, now));
+        let ran = p.done - p.resumed;
+        let elapsed = (now - start).as_secs_f64();
+        let rate = if elapsed > 0.0 {
+            ran as f64 / elapsed
+        } else {
+            0.0
+        };
+        let eta = if rate > 0.0 {
+            format!(", ETA {:.0} s", (p.total - p.done) as f64 / rate)
+        } else {
+            String::new()
+        };
+        eprintln!(
+            "{label}: {}/{} scenarios done ({} resumed, {} failed), {rate:.2}/s{eta}",
+            p.done, p.total, p.resumed, p.failed
+        );
+    }
+}
+
+fn run_sweep(
+    file: &Path,
+    out: Option<PathBuf>,
+    threads: Option<usize>,
+    shard: Option<Shard>,
+) -> Result<(), Failure> {
+    use std::sync::atomic::Ordering;
+    if threads == Some(0) {
+        return Err(Failure(
+            input::EXIT_USAGE as u8,
+            "error: --threads must be at least 1".into(),
+        ));
+    }
+    let shard = match shard {
+        Some(s) => s,
+        None => Shard::from_env(|k| std::env::var(k).ok())
+            .map_err(|e| Failure(input::EXIT_USAGE as u8, format!("error: {e}")))?
+            .unwrap_or(Shard::WHOLE),
+    };
+    let plan = sweep::SweepPlan::load(file).map_err(|e| input::render(&e))?;
+    let out = out.unwrap_or_else(|| PathBuf::from("results").join(plan.out_name()));
+    let _ = ctrlc::set_handler(|| {
+        if STOP.swap(true, Ordering::SeqCst) {
+            eprintln!("interrupted again: quitting now; finished scenarios are kept");
+            std::process::exit(i32::from(EXIT_INTERRUPTED));
+        }
+        eprintln!(
+            "stopping: no new scenarios are started, running ones finish (Ctrl-C again to quit now)"
+        );
+    });
+    let opts = sweep::SweepOptions {
+        out: out.clone(),
+        threads,
+        shard,
+    };
+    let label = if shard.count > 1 {
+        format!("shard {shard}")
+    } else {
+        "sweep".to_string()
+    };
+    let report =
+        sweep::run_sweep(&plan, &opts, &STOP, &sweep_progress(label)).map_err(sweep_error)?;
+    println!(
+        "  {:<28} {} of {} scenarios in shard {} ({} resumed, {} run now, {} failed) on {} threads",
+        "scenarios",
+        report.resumed + report.ran,
+        report.in_shard,
+        report.shard,
+        report.resumed,
+        report.ran,
+        report.failed,
+        report.threads
+    );
+    println!("  {:<28} {}", "part", report.part.display());
+    if report.interrupted {
+        return Err(Failure(
+            EXIT_INTERRUPTED,
+            format!(
+                "interrupted: {} of {} scenarios written; run the same command again to resume",
+                report.resumed + report.ran,
+                report.in_shard
+            ),
+        ));
+    }
+    if shard.count > 1 {
+        println!(
+            "  {:<28} railflow merge {} (once every shard has finished)",
+            "then",
+            out.display()
+        );
+        return Ok(());
+    }
+    print_merge(std::slice::from_ref(&out), &out, false).map_err(Failure::from)
+}
+
+fn merge(parts: &[PathBuf], out: Option<PathBuf>, allow_missing: bool) -> Result<(), String> {
+    let out = match out {
+        Some(o) => o,
+        None => PathBuf::from("results").join(
+            sweep::merge::manifest_of(&parts[0])
+                .map_err(sweep_error)?
+                .out_name,
+        ),
+    };
+    print_merge(parts, &out, allow_missing)
+}
+
+fn print_merge(parts: &[PathBuf], out: &Path, allow_missing: bool) -> Result<(), String> {
+    let r = sweep::merge_parts(parts, out, allow_missing).map_err(sweep_error)?;
+    print!("{}", sweep::format_sweep_summary(&r.summary));
+    println!("  {:<28} {} part files", "merged", r.parts.len());
+    println!("  {:<28} {}", "written", out.display());
+    for path in &r.written {
+        println!(
+            "    {}",
+            path.file_name().unwrap_or_default().to_string_lossy()
+        );
+    }
+    if r.missing > 0 {
+        eprintln!(
+            "warning: {} of {} scenarios missing; points are aggregated over the scenarios found",
+            r.missing, r.manifest.scenarios
+        );
+    }
+    Ok(())
 }
 
 fn run_train(args: TrainArgs) -> Result<(), String> {

@@ -1,7 +1,7 @@
 //! The kinds of input file, how to recognise them, check them and describe them as JSON
 //! Schema.
 
-use super::{Network, RollingStock, Study, Timetable, TrackProfile};
+use super::{Network, RollingStock, Study, Sweep, Timetable, TrackProfile};
 use crate::input::{InputError, load_file};
 use crate::supply::SnapshotFile;
 use std::path::Path;
@@ -16,16 +16,19 @@ pub enum InputKind {
     Study,
     /// Trains at positions with requested powers, for `railflow snapshot`.
     Snapshot,
+    /// A base study and the dimensions to vary over it, for `railflow sweep`.
+    Sweep,
 }
 
 impl InputKind {
-    pub const ALL: [InputKind; 6] = [
+    pub const ALL: [InputKind; 7] = [
         InputKind::RollingStock,
         InputKind::Track,
         InputKind::Network,
         InputKind::Timetable,
         InputKind::Study,
         InputKind::Snapshot,
+        InputKind::Sweep,
     ];
 
     /// The name used in schema file names (`<name>.schema.json`).
@@ -37,6 +40,7 @@ impl InputKind {
             InputKind::Timetable => "timetable",
             InputKind::Study => "study",
             InputKind::Snapshot => "snapshot",
+            InputKind::Sweep => "sweep",
         }
     }
 
@@ -49,6 +53,7 @@ impl InputKind {
             InputKind::Timetable => schemars::schema_for!(Timetable),
             InputKind::Study => schemars::schema_for!(Study),
             InputKind::Snapshot => schemars::schema_for!(SnapshotFile),
+            InputKind::Sweep => schemars::schema_for!(Sweep),
         };
         let mut text = serde_json::to_string_pretty(&schema).expect("schemas serialize");
         text.push('\n');
@@ -77,6 +82,8 @@ impl InputKind {
             Some(InputKind::Timetable)
         } else if object.contains_key("trains") {
             Some(InputKind::Snapshot)
+        } else if object.contains_key("study") {
+            Some(InputKind::Sweep)
         } else if object.contains_key("timetable") {
             Some(InputKind::Study)
         } else if object.contains_key("end_m") {
@@ -97,6 +104,8 @@ impl InputKind {
             InputKind::Study => crate::traffic::graph::LoadedStudy::load(path).map(drop),
             // Positions are checked against a network by `railflow snapshot`.
             InputKind::Snapshot => load_file::<SnapshotFile>(path).map(drop),
+            // A sweep is checked with its base study and the alternatives it names.
+            InputKind::Sweep => crate::study::sweep::SweepPlan::load(path).map(drop),
         }
     }
 }
@@ -114,6 +123,10 @@ mod tests {
             Some(InputKind::RollingStock)
         );
         assert_eq!(InputKind::detect(r#"{"end_m": 5}"#), Some(InputKind::Track));
+        assert_eq!(
+            InputKind::detect(r#"{"study": "metro_day.json"}"#),
+            Some(InputKind::Sweep)
+        );
         assert_eq!(InputKind::detect(r#"{"x": 5}"#), None);
         assert_eq!(InputKind::detect("[1"), None);
     }

@@ -5,6 +5,7 @@ mod kind;
 mod network;
 mod rolling_stock;
 mod study;
+mod sweep;
 mod timetable;
 mod track;
 
@@ -13,6 +14,7 @@ pub use kind::InputKind;
 pub use network::*;
 pub use rolling_stock::*;
 pub use study::*;
+pub use sweep::*;
 pub use timetable::*;
 pub use track::*;
 
@@ -42,6 +44,13 @@ impl Network {
 
 impl Timetable {
     /// Reads and validates a timetable file (without checks against a network).
+    pub fn load(path: &Path) -> Result<Self, InputError> {
+        load_file(path)
+    }
+}
+
+impl Sweep {
+    /// Reads and validates a sweep file (without loading the study it names).
     pub fn load(path: &Path) -> Result<Self, InputError> {
         load_file(path)
     }

@@ -101,6 +101,21 @@ impl Series {
             style: SeriesStyle::Step,
         }
     }
+
+    /// A shaded band between `lower` and `upper` (same x values, ascending), e.g. a
+    /// P5-P95 percentile band. It takes the colour of the next non-band series.
+    pub fn band(name: impl Into<String>, lower: &[(f64, f64)], upper: &[(f64, f64)]) -> Self {
+        let points = upper
+            .iter()
+            .copied()
+            .chain(lower.iter().rev().copied())
+            .collect();
+        Series {
+            name: name.into(),
+            points,
+            style: SeriesStyle::Band,
+        }
+    }
 }
 
 /// How consecutive points are joined.
@@ -111,6 +126,8 @@ pub enum SeriesStyle {
     Line,
     /// Each value holds until the next point's x ("step after").
     Step,
+    /// A filled polygon: the upper edge left to right, then the lower edge back.
+    Band,
 }
 
 /// A labelled horizontal line at `y`.
@@ -180,8 +197,30 @@ pub fn render_svg(chart: &Chart, width: u32, height: u32) -> Result<String, Repo
             }
         }
 
-        for (i, s) in chart.series.iter().enumerate() {
-            let style = PALETTE[i % PALETTE.len()].stroke_width(2);
+        let mut colour = 0;
+        for s in &chart.series {
+            if s.style == SeriesStyle::Band {
+                let fill = PALETTE[colour % PALETTE.len()].mix(0.18).filled();
+                let ring: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .copied()
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .collect();
+                if ring.len() >= 3 {
+                    let anno = cc
+                        .draw_series(std::iter::once(Polygon::new(ring, fill)))
+                        .map_err(plot_err)?;
+                    if !s.name.is_empty() {
+                        anno.label(s.name.as_str()).legend(move |(x, y)| {
+                            Rectangle::new([(x, y - 5), (x + 20, y + 5)], fill)
+                        });
+                    }
+                }
+                continue;
+            }
+            let style = PALETTE[colour % PALETTE.len()].stroke_width(2);
+            colour += 1;
             let anno = cc
                 .draw_series(
                     segments(s)

@@ -2,4 +2,5 @@
 
 pub mod electrical;
 pub mod run;
+pub mod sweep;
 pub mod train;
