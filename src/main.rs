@@ -11,10 +11,10 @@ use std::process::ExitCode;
 
 /// Exit code for invalid input or a run that cannot be done (0 ok, 2 usage errors).
 const EXIT_FAILURE: u8 = 1;
-/// Exit code of a sweep stopped by Ctrl-C (128 + SIGINT, as shells report it).
+/// Exit code of a sweep stopped by a signal (128 + SIGINT, as shells report Ctrl-C).
 const EXIT_INTERRUPTED: u8 = 130;
 
-/// Set by the first Ctrl-C of a sweep.
+/// Set by the first Ctrl-C (or SIGTERM, SIGHUP) during a sweep.
 static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// Failure with its exit code.
@@ -278,13 +278,15 @@ fn run_sweep(
     };
     let plan = sweep::SweepPlan::load(file).map_err(|e| input::render(&e))?;
     let out = out.unwrap_or_else(|| PathBuf::from("results").join(plan.out_name()));
+    // Ctrl-C, SIGTERM (scancel, a time limit, a pod eviction) or SIGHUP: stop cleanly.
+    // Where the signal is ignored (a `&` job of a script) the handler is not installed.
     let _ = ctrlc::set_handler(|| {
         if STOP.swap(true, Ordering::SeqCst) {
             eprintln!("interrupted again: quitting now; finished scenarios are kept");
             std::process::exit(i32::from(EXIT_INTERRUPTED));
         }
         eprintln!(
-            "stopping: no new scenarios are started, running ones finish (Ctrl-C again to quit now)"
+            "stopping: no new scenarios are started, running ones finish (interrupt again to quit now)"
         );
     });
     let opts = sweep::SweepOptions {
@@ -300,7 +302,7 @@ fn run_sweep(
     let report =
         sweep::run_sweep(&plan, &opts, &STOP, &sweep_progress(label)).map_err(sweep_error)?;
     println!(
-        "  {:<28} {} of {} scenarios in shard {} ({} resumed, {} run now, {} failed) on {} threads",
+        "  {:<28} {} of {} scenarios in shard {} ({} resumed, {} run now, {} failed) on {} thread{}",
         "scenarios",
         report.resumed + report.ran,
         report.in_shard,
@@ -308,7 +310,8 @@ fn run_sweep(
         report.resumed,
         report.ran,
         report.failed,
-        report.threads
+        report.threads,
+        if report.threads == 1 { "" } else { "s" }
     );
     println!("  {:<28} {}", "part", report.part.display());
     if report.interrupted {
