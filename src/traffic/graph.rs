@@ -1223,7 +1223,14 @@ mod tests {
         for path in json_files("timetables") {
             Timetable::load(&path).unwrap_or_else(|e| panic!("{e}"));
         }
-        let studies = json_files("studies");
+        // Sweep files (`studies/*sweep*.json`) live beside the studies they vary.
+        let studies: Vec<PathBuf> = json_files("studies")
+            .into_iter()
+            .filter(|p| {
+                let text = std::fs::read_to_string(p).unwrap();
+                !text.contains("sweep.schema.json")
+            })
+            .collect();
         assert!(studies.len() >= 2);
         for path in studies {
             let s = LoadedStudy::load(&path).unwrap_or_else(|e| panic!("{e}"));
