@@ -23,7 +23,7 @@ pub const KEY_COLUMNS: [&str; 10] = [
 ];
 
 /// Scenario-wide figures, in column order.
-pub const SYSTEM_FIGURES: [&str; 26] = [
+pub const SYSTEM_FIGURES: [&str; 27] = [
     "services_run",
     "services_completed",
     "punctual_share",
@@ -33,6 +33,7 @@ pub const SYSTEM_FIGURES: [&str; 26] = [
     "total_held_time_s",
     "train_km",
     "substation_source_kwh",
+    "substation_net_kwh",
     "source_per_train_km_kwh",
     "regen_offered_kwh",
     "regen_reused_kwh",
@@ -128,6 +129,8 @@ pub fn figures(s: &StudySummary, substations: &[String], rms_window_s: f64) -> V
     out.extend(
         [
             Some(en.substation_source_kwh),
+            // Drawn less returned to the grid (reversible substations, MVDC stations).
+            Some(en.substation_source_kwh - en.regen_returned_kwh),
             Some(en.source_per_train_km_kwh),
             Some(en.regen_offered_kwh),
             Some(en.regen_reused_kwh),
