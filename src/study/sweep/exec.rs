@@ -6,8 +6,6 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-use rayon::prelude::*;
-
 use super::SweepError;
 use super::parts::{PartWriter, ScenarioSet, Shard, list_parts, part_path, scan_part};
 use super::plan::{Manifest, SweepPlan};
@@ -179,11 +177,22 @@ pub fn run_sweep(
         resumed,
         failed: 0,
     });
-    pool.install(|| {
-        (0..in_shard).into_par_iter().for_each(|j| {
-            let s = shard.scenario(j);
-            if done.contains(s) || stop.load(Ordering::SeqCst) || halt.load(Ordering::SeqCst) {
+    // Each worker takes the next scenario of the shard in index order (dynamic
+    // scheduling: no worker idles while scenarios are left, whatever their cost, and an
+    // interrupted run leaves roughly a prefix of the shard done).
+    let next = AtomicU64::new(0);
+    let work = || {
+        loop {
+            if stop.load(Ordering::SeqCst) || halt.load(Ordering::SeqCst) {
                 return;
+            }
+            let j = next.fetch_add(1, Ordering::SeqCst);
+            if j >= in_shard {
+                return;
+            }
+            let s = shard.scenario(j);
+            if done.contains(s) {
+                continue;
             }
             let (row, bad) = scenario_row(plan, &manifest, s);
             if let Err(e) = writer.append(&row) {
@@ -203,7 +212,12 @@ pub fn run_sweep(
                 resumed,
                 failed: f,
             });
-        });
+        }
+    };
+    pool.scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|_| work());
+        }
     });
     writer.sync()?;
     if let Some(e) = write_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
