@@ -233,3 +233,59 @@ fn an_unknown_outage_in_a_study_is_reported_in_the_study() {
     );
     assert!(err.contains("\"SS55\""), "{err}");
 }
+
+#[test]
+fn the_seed_train_sags_below_1500_v_motoring_and_rises_above_regenerating() {
+    // Seed paper figures 11 and 12 (studies/seed_single_train.json).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("seed");
+    let o = railflow(&[
+        "run",
+        "studies/seed_single_train.json",
+        "--out",
+        path_str(&out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("train_supply.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (v, req) = (col("voltage_v"), col("requested_kw"));
+    let (mut motoring, mut braking) = (0, 0);
+    for line in lines {
+        let f: Vec<f64> = line
+            .split(',')
+            .enumerate()
+            .filter(|(i, _)| *i == v || *i == req)
+            .map(|(_, x)| x.parse().unwrap())
+            .collect();
+        let (volts, kw) = if v < req { (f[0], f[1]) } else { (f[1], f[0]) };
+        if kw > 500.0 {
+            motoring += 1;
+            assert!(volts < 1500.0, "motoring at {kw} kW, {volts} V");
+        } else if kw < -500.0 {
+            braking += 1;
+            assert!(volts > 1500.0, "regenerating at {kw} kW, {volts} V");
+        }
+    }
+    assert!(
+        motoring > 30 && braking > 10,
+        "{motoring} motoring, {braking} braking steps"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let e = &s["electrical"]["energy"];
+    assert!(
+        e["balance_residual_relative"].as_f64().unwrap().abs() < 1e-9,
+        "{e}"
+    );
+    // Reversible substations take back what the single train regenerates.
+    assert!(e["regen_returned_kwh"].as_f64().unwrap() > 5.0, "{e}");
+    for plot in [
+        "train_power.svg",
+        "pantograph_voltage.svg",
+        "load_duration.svg",
+    ] {
+        assert!(out.join(plot).exists(), "{plot}");
+    }
+}

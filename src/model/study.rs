@@ -96,6 +96,14 @@ pub struct Outputs {
     /// Train set of every service, and the number of sets needed.
     #[serde(default = "yes")]
     pub train_sets: bool,
+    /// Substation loading over time (`substation_timeseries.csv`): mean power and RMS
+    /// current of every substation over consecutive intervals of this length (s).
+    #[serde(default = "default_supply_interval_s")]
+    pub supply_interval_s: f64,
+}
+
+fn default_supply_interval_s() -> f64 {
+    60.0
 }
 
 fn yes() -> bool {
@@ -108,6 +116,7 @@ impl Default for Outputs {
             trajectory_interval_s: None,
             service_times: true,
             train_sets: true,
+            supply_interval_s: default_supply_interval_s(),
         }
     }
 }
@@ -200,6 +209,16 @@ impl Validate for Study {
                         format!("must be at least step_s ({} s)", self.step_s),
                     );
                 }
+            });
+        }
+        let dt = self.outputs.supply_interval_s;
+        if self.step_s > 0.0 && !(dt >= self.step_s && dt.is_finite()) {
+            p.field("outputs", |p| {
+                p.error(
+                    "supply_interval_s",
+                    dt,
+                    format!("must be at least step_s ({} s)", self.step_s),
+                )
             });
         }
     }

@@ -331,6 +331,54 @@ struct TrainRow<'a> {
 }
 
 #[derive(Serialize)]
+struct TrainSupplyRow<'a> {
+    time_s: f64,
+    service: &'a str,
+    track: &'a str,
+    chainage_m: f64,
+    voltage_v: f64,
+    current_a: f64,
+    requested_kw: f64,
+    delivered_kw: f64,
+}
+
+/// Mean power (kW) and RMS current (A) of every substation over consecutive intervals
+/// of `interval_s`, one row per interval (the last may be shorter).
+fn write_substation_timeseries(
+    path: &Path,
+    rec: &SupplyRecord,
+    summary: &ElectricalSummary,
+    interval_s: f64,
+) -> Result<(), ReportError> {
+    let per = ((interval_s / rec.step_s).round() as usize).max(1);
+    let starts: Vec<f64> = rec.times_s.iter().step_by(per).copied().collect();
+    let mut names = vec!["interval_start_s".to_string()];
+    let mut values: Vec<Vec<f64>> = vec![starts];
+    for (k, s) in summary.substations.iter().enumerate() {
+        names.push(format!("{}_mean_power_kw", s.id));
+        values.push(
+            rec.substation_power_w[k]
+                .chunks(per)
+                .map(|c| c.iter().sum::<f64>() / c.len() as f64 / 1e3)
+                .collect(),
+        );
+        names.push(format!("{}_rms_current_a", s.id));
+        values.push(
+            rec.substation_current_a[k]
+                .chunks(per)
+                .map(|c| (c.iter().map(|i| i * i).sum::<f64>() / c.len() as f64).sqrt())
+                .collect(),
+        );
+    }
+    let columns: Vec<report::Column> = names
+        .iter()
+        .zip(&values)
+        .map(|(n, v)| report::Column::new(n, v))
+        .collect();
+    report::write_columns_atomic(path, &columns)
+}
+
+#[derive(Serialize)]
 struct EnvelopeCsvRow<'a> {
     track: &'a str,
     chainage_start_m: f64,
@@ -462,14 +510,18 @@ fn governing_label(r: &RatingAssessment) -> String {
     }
 }
 
-/// Writes `substations.csv`, `trains.csv`, `voltage_envelope.csv`, `zones.csv` and the
-/// plots `substation_power.svg`, `load_duration.svg`, `voltage_envelope.svg` and
-/// `pantograph_voltage.svg` into `dir`; returns the paths.
+/// Writes `substations.csv`, `trains.csv`, `voltage_envelope.csv`, `zones.csv`,
+/// `substation_timeseries.csv` (per `interval_s`), `train_supply.csv` (every train at the
+/// trajectory interval, when sampled) and the
+/// plots `substation_power.svg`, `load_duration.svg`, `voltage_envelope.svg`,
+/// `pantograph_voltage.svg` and `train_power.svg` (the last two for the service with
+/// the lowest voltage, when trajectories are sampled) into `dir`; returns the paths.
 pub fn write_electrical_outputs(
     supply: &ElectricalSupply,
     summary: &ElectricalSummary,
     traffic: &TrafficResult,
     network: &Network,
+    interval_s: f64,
     dir: &Path,
 ) -> Result<Vec<PathBuf>, ReportError> {
     let rec = &supply.record;
@@ -517,6 +569,20 @@ pub fn write_electrical_outputs(
     });
     report::write_csv_atomic(&out("voltage_envelope.csv"), rows)?;
     report::write_csv_atomic(&out("zones.csv"), summary.voltage.zones.iter())?;
+    write_substation_timeseries(&out("substation_timeseries.csv"), rec, summary, interval_s)?;
+    if !rec.train_samples.is_empty() {
+        let rows = rec.train_samples.iter().map(|t| TrainSupplyRow {
+            time_s: t.time_s,
+            service: &traffic.services[t.service].id,
+            track: &network.tracks[t.track].id,
+            chainage_m: t.chainage_m,
+            voltage_v: t.voltage_v,
+            current_a: t.current_a,
+            requested_kw: t.requested_power_w / 1e3,
+            delivered_kw: t.delivered_power_w / 1e3,
+        });
+        report::write_csv_atomic(&out("train_supply.csv"), rows)?;
+    }
     report::write_svg_atomic(
         &out("substation_power.svg"),
         &substation_power_chart(rec, summary),
@@ -533,6 +599,10 @@ pub fn write_electrical_outputs(
         report::write_svg_atomic(
             &out("pantograph_voltage.svg"),
             &voltage_chart(rec, summary, traffic),
+        )?;
+        report::write_svg_atomic(
+            &out("train_power.svg"),
+            &train_power_chart(rec, summary, traffic),
         )?;
     }
     Ok(written)
@@ -622,27 +692,49 @@ fn envelope_chart(
     chart
 }
 
-/// Pantograph voltage over time of the service that saw the minimum voltage.
+/// Time axis of the train plots: hours for long runs, seconds from the first sample for
+/// runs under an hour. Returns (label, origin s, seconds per unit).
+fn time_axis(rec: &SupplyRecord) -> (&'static str, f64, f64) {
+    let (t0, t1) = (
+        rec.times_s.first().copied().unwrap_or(0.0),
+        rec.times_s.last().copied().unwrap_or(0.0),
+    );
+    if t1 - t0 < 3600.0 {
+        ("time (s)", t0, 1.0)
+    } else {
+        ("time (h)", 0.0, 3600.0)
+    }
+}
+
+/// The service whose pantograph voltage went lowest.
+fn plotted_service(summary: &ElectricalSummary, traffic: &TrafficResult) -> usize {
+    let who = &summary.voltage.min_voltage_service;
+    traffic
+        .services
+        .iter()
+        .position(|s| s.id == *who)
+        .unwrap_or(0)
+}
+
+/// Pantograph voltage over time of the service that saw the minimum voltage (seed
+/// paper figure 12 for the single-train study).
 fn voltage_chart(
     rec: &SupplyRecord,
     summary: &ElectricalSummary,
     traffic: &TrafficResult,
 ) -> Chart {
-    let who = &summary.voltage.min_voltage_service;
-    let service = traffic
-        .services
-        .iter()
-        .position(|s| s.id == *who)
-        .unwrap_or(0);
+    let service = plotted_service(summary, traffic);
+    let who = &traffic.services[service].id;
+    let (label, t0, unit) = time_axis(rec);
     let points = rec
         .train_samples
         .iter()
         .filter(|s| s.service == service)
-        .map(|s| (s.time_s / 3600.0, s.voltage_v))
+        .map(|s| ((s.time_s - t0) / unit, s.voltage_v))
         .collect();
     Chart::new(
         format!("Pantograph voltage of {who} (lowest minimum)"),
-        "time (h)",
+        label,
         "voltage (V)",
     )
     .with_series(report::Series::line(who.clone(), points))
@@ -650,6 +742,39 @@ fn voltage_chart(
         format!("nominal {} V", summary.nominal_voltage_v),
         summary.nominal_voltage_v,
     )
+}
+
+/// Requested and delivered power at the pantograph of the same service (seed paper
+/// figure 11: traction positive, regeneration negative).
+fn train_power_chart(
+    rec: &SupplyRecord,
+    summary: &ElectricalSummary,
+    traffic: &TrafficResult,
+) -> Chart {
+    let service = plotted_service(summary, traffic);
+    let who = &traffic.services[service].id;
+    let (label, t0, unit) = time_axis(rec);
+    let mine: Vec<_> = rec
+        .train_samples
+        .iter()
+        .filter(|s| s.service == service)
+        .collect();
+    let series = |name: &str, f: fn(&crate::sim::TrainSample) -> f64| {
+        report::Series::line(
+            name,
+            mine.iter()
+                .map(|s| ((s.time_s - t0) / unit, f(s) / 1e3))
+                .collect(),
+        )
+    };
+    Chart::new(
+        format!("Power at the pantograph of {who}"),
+        label,
+        "power (kW)",
+    )
+    .with_series(series("requested", |s| s.requested_power_w))
+    .with_series(series("delivered / fed", |s| s.delivered_power_w))
+    .with_reference_line("0", 0.0)
 }
 
 /// The electrical summary as a compact table for the terminal: per substation energy,

@@ -321,6 +321,7 @@ pub fn write_study_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, R
             summary,
             r,
             &run.study.network,
+            run.study.study.outputs.supply_interval_s,
             dir,
         )?);
     }

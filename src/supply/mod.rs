@@ -131,7 +131,7 @@ pub struct SupplySystem {
     order: Vec<usize>,
     /// What each node without trains is, e.g. "UP1 3200 m contact line".
     pub node_labels: Vec<String>,
-    /// Feeding zones (EN 50388 zones): names, e.g. "SS03-SS04", and per track the
+    /// Feeding zones (EN 50388 zones): names, e.g. "SS03..SS04", and per track the
     /// chainages of its feeding points with the zone after each.
     pub zone_names: Vec<String>,
     zones_by_track: Vec<TrackZones>,
@@ -333,17 +333,17 @@ fn feeding_zones(
             });
             continue;
         }
-        let mut zones = vec![zone(format!("{}-{}", t.from_node, feeds[0].1))];
+        let mut zones = vec![zone(format!("{}..{}", t.from_node, feeds[0].1))];
         for w in feeds.windows(2) {
             let (a, b) = if w[0].1 < w[1].1 {
                 (w[0].1, w[1].1)
             } else {
                 (w[1].1, w[0].1)
             };
-            zones.push(zone(format!("{a}-{b}")));
+            zones.push(zone(format!("{a}..{b}")));
         }
         let last = feeds[feeds.len() - 1].1;
-        zones.push(zone(format!("{last}-{}", t.to_node)));
+        zones.push(zone(format!("{last}..{}", t.to_node)));
         out.push(TrackZones {
             boundaries_m: feeds.iter().map(|f| f.0).collect(),
             zones,

@@ -302,11 +302,11 @@ fn feeding_zones_run_between_neighbouring_substations() {
     let net = double_track("[]");
     let sys = SupplySystem::new(&net, &[]).unwrap();
     let name = |track, x| sys.zone_names[sys.zone_of(track, x)].clone();
-    assert_eq!(name(0, 2000.0), "S1-S2");
-    assert_eq!(name(1, 3999.0), "S1-S2");
+    assert_eq!(name(0, 2000.0), "S1..S2");
+    assert_eq!(name(1, 3999.0), "S1..S2");
     assert_eq!(sys.zone_of(0, 2000.0), sys.zone_of(1, 100.0));
-    assert_eq!(name(0, 4000.0), "S2-EU");
+    assert_eq!(name(0, 4000.0), "S2..EU");
     // With S2 out, the zone runs from S1 to the end of the track.
     let sys = SupplySystem::new(&net, &["S2".into()]).unwrap();
-    assert_eq!(sys.zone_names[sys.zone_of(0, 2000.0)], "S1-EU");
+    assert_eq!(sys.zone_names[sys.zone_of(0, 2000.0)], "S1..EU");
 }
