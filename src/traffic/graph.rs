@@ -1249,8 +1249,9 @@ mod tests {
                 );
             }
             let sets = s.timetable.assign_train_sets(&services, &arrivals);
+            // Day timetables reuse sets (the single-train seed study has one).
             assert!(
-                sets.count > 5 && sets.count < services.len() / 4,
+                services.len() < 20 || (sets.count > 5 && sets.count < services.len() / 4),
                 "{}",
                 sets.count
             );
