@@ -54,6 +54,14 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Print the differences between two results (summary.json files or their folders).
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// Hide numbers that differ by less than this relative amount.
+        #[arg(long, default_value_t = 1e-9)]
+        tolerance: f64,
+    },
     /// Write the JSON Schema of every input kind.
     Schema {
         /// Folder for the `<kind>.schema.json` files.
@@ -111,6 +119,7 @@ fn main() -> ExitCode {
             trains,
             out,
         } => snapshot(&network, &trains, out.as_deref()),
+        Command::Compare { a, b, tolerance } => compare(&a, &b, tolerance),
         Command::Schema { out } => schema(&out),
     };
     match outcome {
@@ -272,6 +281,23 @@ fn snapshot(network: &Path, trains: &Path, out: Option<&Path>) -> Result<(), Str
         report::write_json_atomic(path, &result).map_err(report_error)?;
         println!("wrote {}", path.display());
     }
+    Ok(())
+}
+
+fn compare(a: &Path, b: &Path, tolerance: f64) -> Result<(), String> {
+    use railflow::study::compare;
+    if tolerance.is_nan() || tolerance < 0.0 {
+        return Err(format!("error: --tolerance {tolerance} must be >= 0"));
+    }
+    let (va, vb) = (
+        compare::read_summary(a).map_err(|e| format!("error: {e}"))?,
+        compare::read_summary(b).map_err(|e| format!("error: {e}"))?,
+    );
+    let diffs = compare::differences(&va, &vb, tolerance);
+    print!(
+        "{}",
+        compare::format_differences(&a.display().to_string(), &b.display().to_string(), &diffs)
+    );
     Ok(())
 }
 

@@ -289,3 +289,61 @@ fn the_seed_train_sags_below_1500_v_motoring_and_rises_above_regenerating() {
         assert!(out.join(plot).exists(), "{plot}");
     }
 }
+
+#[test]
+fn compare_lists_what_changes_between_two_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    let o = railflow(&[
+        "run",
+        "studies/seed_single_train.json",
+        "--out",
+        path_str(&a),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The same study with diode substations: nothing is returned, everything burned.
+    let net: String = std::fs::read_to_string(repo_root().join("networks/seed_line_1500v.json"))
+        .unwrap()
+        .replace(
+            r#""reversible": { "no_load_v": 1500, "internal_resistance_ohm": 0.03, "inverter_start_v": 1520, "inverter_max_power_kw": 3000, "inverter_efficiency": 0.95 }"#,
+            r#""diode": { "no_load_v": 1500, "internal_resistance_ohm": 0.03 }"#,
+        );
+    assert!(net.contains("diode"));
+    std::fs::write(dir.path().join("net.json"), net).unwrap();
+    let root = repo_root();
+    let study = std::fs::read_to_string(root.join("studies/seed_single_train.json"))
+        .unwrap()
+        .replace(
+            "../networks/seed_line_1500v.json",
+            &dir.path().join("net.json").display().to_string(),
+        )
+        .replace("../timetables/", &format!("{}/timetables/", root.display()))
+        .replace(
+            "../rolling_stock/",
+            &format!("{}/rolling_stock/", root.display()),
+        );
+    std::fs::write(dir.path().join("study.json"), study).unwrap();
+    let b = dir.path().join("b");
+    let o = railflow(&[
+        "run",
+        path_str(&dir.path().join("study.json")),
+        "--out",
+        path_str(&b),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = railflow(&["compare", path_str(&a), path_str(&b)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let line = |key: &str| {
+        text.lines()
+            .find(|l| l.starts_with(key))
+            .unwrap_or_else(|| panic!("{key} missing in\n{text}"))
+            .to_string()
+    };
+    assert!(line("electrical.energy.regen_returned_kwh ").contains("-100.0 %"));
+    assert!(line("electrical.substations[SS-W].kind").contains("diode"));
+    line("electrical.energy.regen_burned_kwh ");
+    // A result compared with itself has no differences.
+    let o = railflow(&["compare", path_str(&a), path_str(&a)]);
+    assert!(stdout(&o).contains("no differences"));
+}

@@ -1,5 +1,6 @@
 //! Jobs that tie inputs, simulation and outputs together.
 
+pub mod compare;
 pub mod electrical;
 pub mod run;
 pub mod train;
