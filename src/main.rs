@@ -62,7 +62,7 @@ enum Command {
         #[arg(long, default_value_t = 1e-9)]
         tolerance: f64,
     },
-    /// Write the JSON Schema of every input kind.
+    /// Write the JSON Schema of every input kind, and of `summary.json`.
     Schema {
         /// Folder for the `<kind>.schema.json` files.
         #[arg(long, default_value = "schemas")]
@@ -307,5 +307,10 @@ fn schema(out: &Path) -> Result<(), String> {
         report::write_atomic(&path, kind.schema_json().as_bytes()).map_err(report_error)?;
         println!("wrote {}", path.display());
     }
+    // The output of `railflow run`, documented the same way.
+    let path = out.join("summary.schema.json");
+    let text = railflow::study::run::summary_schema_json();
+    report::write_atomic(&path, text.as_bytes()).map_err(report_error)?;
+    println!("wrote {}", path.display());
     Ok(())
 }

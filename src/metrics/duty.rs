@@ -251,7 +251,7 @@ impl Validate for SubstationRating {
 }
 
 /// Which rated quantity a check compares.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RatedQuantity {
     /// Worst trailing mean power against the power rating.
@@ -261,7 +261,7 @@ pub enum RatedQuantity {
 }
 
 /// Worst trailing mean power of one level's window against the allowed power.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct PowerCheck {
     /// Window compared (s): the level's duration, or the longest window for continuous.
     pub window_s: f64,
@@ -276,7 +276,7 @@ pub struct PowerCheck {
 }
 
 /// Worst trailing RMS current of one level's window against the allowed current.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct CurrentCheck {
     pub window_s: f64,
     pub window_longer_than_run: bool,
@@ -290,7 +290,7 @@ pub struct CurrentCheck {
 }
 
 /// The checks of one duty-class level.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct LevelAssessment {
     pub load_pct: f64,
     /// None: the continuous level.
@@ -303,7 +303,7 @@ pub struct LevelAssessment {
 }
 
 /// The check with the highest utilisation.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct Governing {
     /// Index into `levels`.
     pub level_index: usize,
@@ -315,7 +315,7 @@ pub struct Governing {
 }
 
 /// A substation's worst windows against its rating and duty class.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct RatingAssessment {
     pub duty_class: String,
     pub rated_power_kw: Option<f64>,

@@ -10,7 +10,7 @@ pub const J_PER_KWH: f64 = 3.6e6;
 
 /// Loading by power, from a power series in W (positive = delivered to the line,
 /// negative = returned, e.g. through an inverting substation).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct PowerSummary {
     /// Run duration (s).
     pub duration_s: f64,
@@ -33,7 +33,7 @@ pub struct PowerSummary {
 }
 
 /// The worst trailing window of mean power for one window duration.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct PowerWindow {
     pub duration_s: f64,
     pub effective_duration_s: f64,
@@ -44,7 +44,7 @@ pub struct PowerWindow {
 }
 
 /// Loading by current, from a current series in A.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct CurrentSummary {
     pub duration_s: f64,
     /// Largest current (A) and the start of its step (s).
@@ -61,7 +61,7 @@ pub struct CurrentSummary {
 }
 
 /// The worst trailing windows of RMS and mean current for one window duration.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct CurrentWindow {
     pub duration_s: f64,
     pub effective_duration_s: f64,

@@ -49,7 +49,7 @@ pub struct TrainUsefulVoltage<T> {
 }
 
 /// EN 50388 mean useful voltage of one zone over the trains that drew current in it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ZoneUsefulVoltage<Z> {
     pub zone: Z,
     /// `sum_j (1/T_j) integral U I dt / sum_j (1/T_j) integral I dt` (V); `None` if no

@@ -20,13 +20,13 @@ const J_PER_KWH: f64 = 3.6e6;
 /// continuous rating is tested over a longer window than class VI's 2-h overload.
 pub const RATING_WINDOWS_S: [f64; 8] = [1.0, 60.0, 300.0, 900.0, 1800.0, 3600.0, 7200.0, 10800.0];
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct FeederSummary {
     pub id: String,
     pub current: CurrentSummary,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct SubstationSummary {
     pub id: String,
     pub name: String,
@@ -44,7 +44,7 @@ pub struct SubstationSummary {
 }
 
 /// EN 50163 compliance and EN 50388 mean useful voltage of the run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct VoltageSummary {
     /// EN 50163 limits for the nominal voltage (absent for a non-standard nominal).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -71,7 +71,7 @@ pub struct VoltageSummary {
 
 /// Where the energy went (kWh). Regenerated energy splits exactly into
 /// `regen_reused_kwh + regen_returned_kwh + regen_burned_kwh`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct EnergySummary {
     /// Drawn from the AC grid by rectifiers and MVDC AC/DC stations.
     pub substation_source_kwh: f64,
@@ -102,7 +102,7 @@ pub struct EnergySummary {
     pub balance_residual_relative: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ElectricalSummary {
     pub nominal_voltage_v: f64,
     pub outages: Vec<String>,

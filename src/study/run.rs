@@ -38,7 +38,7 @@ pub enum StudyError {
 }
 
 /// The headline figures of a study run; units in the names.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct StudySummary {
     pub study: String,
     pub window_start_s: f64,
@@ -81,6 +81,14 @@ pub struct Timings {
     /// Of `traffic_s`: network assembly and power-flow solves.
     pub power_flow_s: f64,
     pub metrics_s: f64,
+}
+
+/// The JSON Schema of `summary.json` (an output, documented like the inputs).
+pub fn summary_schema_json() -> String {
+    let schema = schemars::schema_for!(StudySummary);
+    let mut text = serde_json::to_string_pretty(&schema).expect("schemas serialize");
+    text.push('\n');
+    text
 }
 
 /// The simulation settings a study file asks for.
