@@ -374,6 +374,16 @@ pub fn simulate_traffic_with_progress(
         .trajectory_interval_s
         .map(|i| ((i / settings.step_s).round() as u64).max(1));
     let mut occupancy: Vec<Vec<Occupation>> = vec![Vec::new(); n_tracks];
+    // Trains on the line (dwelling or running), by index; and the next to depart.
+    let mut live: Vec<usize> = Vec::new();
+    let mut by_departure: Vec<usize> = (0..trains.len()).collect();
+    by_departure.sort_by(|&a, &b| {
+        services[trains[a].service]
+            .departure_s
+            .total_cmp(&services[trains[b].service].departure_s)
+            .then(a.cmp(&b))
+    });
+    let mut next_departure = 0;
     let mut demands: Vec<SupplyDemand> = Vec::new();
     let mut demand_of: Vec<usize> = Vec::new();
     let mut delivered_w: Vec<f64> = Vec::new();
@@ -383,22 +393,29 @@ pub fn simulate_traffic_with_progress(
         let t_next = t + settings.step_s;
         // Services departing during this step appear at their origin platform; those
         // scheduled before the window are not run.
-        for tr in trains.iter_mut() {
-            let departure_s = services[tr.service].departure_s;
-            if matches!(tr.phase, Phase::NotStarted)
-                && departure_s < t_next - 1e-9
-                && departure_s >= settings.start_s - 1e-9
-            {
+        let live_before = live.len();
+        while let Some(&i) = by_departure.get(next_departure) {
+            let departure_s = services[trains[i].service].departure_s;
+            if departure_s >= t_next - 1e-9 {
+                break;
+            }
+            next_departure += 1;
+            if departure_s >= settings.start_s - 1e-9 {
+                let tr = &mut trains[i];
                 tr.phase = Phase::Dwelling {
                     stop: 0,
                     since_s: departure_s.max(t),
                     ready_s: departure_s + extra_dwell[tr.service][0],
                 };
+                live.push(i);
             }
         }
-        fill_occupancy(&mut occupancy, &trains, &plans, stock);
+        if live.len() != live_before {
+            live.sort_unstable();
+        }
+        fill_occupancy(&mut occupancy, &trains, &live, &plans, stock);
         // Authorities from the positions now.
-        for i in 0..trains.len() {
+        for &i in &live {
             let Some(front_m) = front_route_m(&trains[i], &plans) else {
                 continue;
             };
@@ -412,7 +429,7 @@ pub fn simulate_traffic_with_progress(
         if let Some(every) = sample_every
             && k % every == 0
         {
-            sample(t, &trains, &plans, stock, &services, &mut trajectory);
+            sample(t, &trains, &live, &plans, stock, &services, &mut trajectory);
         }
         progress(k, steps);
         if k == steps {
@@ -424,12 +441,14 @@ pub fn simulate_traffic_with_progress(
                 t,
                 settings.step_s,
                 &mut trains,
+                &live,
                 &plans,
                 stock,
                 (&mut demands, &mut demand_of, &mut delivered_w),
             )?;
         }
-        for tr in trains.iter_mut() {
+        for &i in &live {
+            let tr = &mut trains[i];
             let plan = &plans[tr.plan];
             let params = &stock[plan.stock].1;
             // A dwell that ends during this step starts the next leg at its exact time.
@@ -511,6 +530,7 @@ pub fn simulate_traffic_with_progress(
                 };
             }
         }
+        live.retain(|&i| !matches!(trains[i].phase, Phase::Done));
     }
     // Close holds still open at the end of the window.
     for tr in &mut trains {
@@ -562,18 +582,21 @@ pub fn simulate_traffic_with_progress(
 
 /// One call of the power supply: collects the trains on the line, solves, and cuts the
 /// traction of each train that got less than it asked for.
+#[allow(clippy::too_many_arguments)]
 fn supply_step(
     supply: &mut dyn PowerSupply,
     t: f64,
     step_s: f64,
     trains: &mut [TrainRun],
+    live: &[usize],
     plans: &[PatternPlan],
     stock: &[(String, TrainParams)],
     (demands, demand_of, delivered_w): (&mut Vec<SupplyDemand>, &mut Vec<usize>, &mut Vec<f64>),
 ) -> Result<(), TrafficError> {
     demands.clear();
     demand_of.clear();
-    for (i, tr) in trains.iter().enumerate() {
+    for &i in live {
+        let tr = &trains[i];
         let requested_power_w = match &tr.phase {
             Phase::Running { motion, .. } => motion.requested_power_w(),
             Phase::Dwelling { .. } => stock[plans[tr.plan].stock].1.auxiliary_power_w,
@@ -780,13 +803,15 @@ fn front_route_m(tr: &TrainRun, plans: &[PatternPlan]) -> Option<f64> {
 fn fill_occupancy(
     occupancy: &mut [Vec<Occupation>],
     trains: &[TrainRun],
+    live: &[usize],
     plans: &[PatternPlan],
     stock: &[(String, TrainParams)],
 ) {
     for o in occupancy.iter_mut() {
         o.clear();
     }
-    for (i, tr) in trains.iter().enumerate() {
+    for &i in live {
+        let tr = &trains[i];
         let Some(front) = front_route_m(tr, plans) else {
             continue;
         };
@@ -902,12 +927,13 @@ fn signals_ahead(
 fn sample(
     t: f64,
     trains: &[TrainRun],
+    live: &[usize],
     plans: &[PatternPlan],
     stock: &[(String, TrainParams)],
     services: &[crate::model::Service],
     out: &mut Vec<TrajectorySample>,
 ) {
-    for tr in trains {
+    for tr in live.iter().map(|&i| &trains[i]) {
         let Some(front) = front_route_m(tr, plans) else {
             continue;
         };
