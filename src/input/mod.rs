@@ -71,15 +71,24 @@ pub fn load_file_checked<T: DeserializeOwned + Validate>(
         file: file.clone(),
         source,
     })?;
-    let value: T = parse_bytes(&file, &bytes)?;
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
+    let text = std::str::from_utf8(bytes).map_err(|_| {
+        // parse_bytes gives the proper error for text that is not UTF-8.
+        parse_bytes::<T>(&file, bytes).err().unwrap_or_else(|| InputError::Io {
+            file: file.clone(),
+            source: std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8"),
+        })
+    })?;
+    let value: T = deserialize_str(&file, text)?;
+    // The file's own problems and those against the other files, all at once.
     let mut p = Problems::new();
+    value.validate(&mut p);
     check(&value, &mut p);
     if p.is_empty() {
-        return Ok(value);
+        Ok(value)
+    } else {
+        Err(invalid(&file, text, p.into_vec()))
     }
-    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
-    let text = String::from_utf8_lossy(bytes);
-    Err(invalid(&file, &text, p.into_vec()))
 }
 
 /// Deserializes `text` (named `file_name` in messages) and validates it.
