@@ -10,12 +10,15 @@
 //! bench); node numbering is stable (train k always owns the same two nodes), so the
 //! previous solution is a valid warm start.
 //!
+//! Series: trains on 20 km (20, 100, 400), line length at 2 trains per km (20, 100,
+//! 500 km), and the linear solvers (structured, faer sparse, dense) on 40 trains.
+//!
 //! Run: `cargo bench --bench powerflow`.
 
 use divan::Bencher;
 use railflow::powerflow::{
-    Network, PowerFlowSolution, PowerFlowSolver, SolverParameters, SubstationKind,
-    TrainElectricalLimits, TrainInjection,
+    LinearSolverKind, Network, PowerFlowSolution, PowerFlowSolver, SolverParameters,
+    StructuredShape, SubstationKind, TrainElectricalLimits, TrainInjection,
 };
 
 const SUB_SPACING_KM: f64 = 2.5;
@@ -131,6 +134,11 @@ struct Scenario {
     states: Vec<Vec<TrainAt>>,
     steps: Vec<(Network, Vec<TrainInjection>)>,
     solutions: Vec<PowerFlowSolution>,
+    /// Structured analyses over the sequence (steps whose element pattern changed).
+    analyses: u64,
+    fallbacks: usize,
+    /// Structured factor shape of the last step.
+    shape: StructuredShape,
 }
 
 impl Scenario {
@@ -148,6 +156,9 @@ impl Scenario {
             states,
             steps,
             solutions,
+            analyses: solver.structured_analyses(),
+            fallbacks: solver.linear_fallbacks(),
+            shape: solver.structured_shape(),
         }
     }
 
@@ -162,21 +173,47 @@ impl Scenario {
 }
 
 /// Times step k (cycling over 1..STEPS) warm-started from the solution of step k - 1;
-/// the solver (workspaces, cached symbolic factorisation) is reused as in a simulation.
+/// the solver (workspaces, cached analyses) and the output solution are reused as in a
+/// simulation (`solve_into`: no allocation per step).
 fn timestep(bencher: Bencher, length_km: f64, n_trains: usize, with_build: bool) {
+    timestep_with(
+        bencher,
+        length_km,
+        n_trains,
+        with_build,
+        LinearSolverKind::default(),
+    );
+}
+
+fn timestep_with(
+    bencher: Bencher,
+    length_km: f64,
+    n_trains: usize,
+    with_build: bool,
+    kind: LinearSolverKind,
+) {
     let sc = Scenario::new(length_km, n_trains);
-    let mut solver = PowerFlowSolver::new(SolverParameters::default());
+    let mut solver = PowerFlowSolver::new(SolverParameters {
+        linear_solver: kind,
+        ..Default::default()
+    });
+    let mut out = PowerFlowSolution::default();
     let mut k = 0;
     bencher.bench_local(|| {
         k = k % (STEPS - 1) + 1;
         let warm = Some(sc.solutions[k - 1].node_voltages_v.as_slice());
         if with_build {
             let (net, trains) = build_step(sc.length_km, &sc.states[k]);
-            solver.solve(&net, &trains, warm).expect("power flow")
+            solver
+                .solve_into(&net, &trains, warm, &mut out)
+                .expect("power flow");
         } else {
             let (net, trains) = &sc.steps[k];
-            solver.solve(net, trains, warm).expect("power flow")
+            solver
+                .solve_into(net, trains, warm, &mut out)
+                .expect("power flow");
         }
+        divan::black_box(&out);
     });
 }
 
@@ -201,6 +238,23 @@ fn scaling_20km(bencher: Bencher, n_trains: usize) {
     timestep(bencher, 20.0, n_trains, false);
 }
 
+/// Scaling with the line length at 2 trains per km.
+#[divan::bench(args = [20, 100, 500])]
+fn scaling_length_km(bencher: Bencher, length_km: usize) {
+    timestep(bencher, length_km as f64, 2 * length_km, false);
+}
+
+/// The linear solvers on the 40-train, 20 km step.
+#[divan::bench(args = ["structured", "faer_sparse", "dense"])]
+fn solver_20km_40_trains(bencher: Bencher, solver: &str) {
+    let kind = match solver {
+        "structured" => LinearSolverKind::Structured,
+        "faer_sparse" => LinearSolverKind::Sparse,
+        _ => LinearSolverKind::Dense,
+    };
+    timestep_with(bencher, 20.0, 40, false, kind);
+}
+
 fn main() {
     for (l, n) in [
         (20.0, 20),
@@ -208,15 +262,23 @@ fn main() {
         (20.0, 100),
         (20.0, 400),
         (100.0, 200),
+        (500.0, 1000),
     ] {
         let sc = Scenario::new(l, n);
         let (it, tot, collapse) = sc.stats();
         let s = &sc.solutions[STEPS - 1];
         eprintln!(
             "{l} km, {n} trains: {} nodes, {:?} LU, mean Newton iterations {it:.2} \
-             (all attempts {tot:.2}), collapse steps {collapse}/{STEPS}",
+             (all attempts {tot:.2}), collapse steps {collapse}/{STEPS}, \
+             pattern analyses {}/{STEPS}, pivoting fallbacks {}, ladder unknowns {}, \
+             factor entries per unknown {:.2} (max fill degree {})",
             s.node_voltages_v.len(),
             s.linear_solver,
+            sc.analyses,
+            sc.fallbacks,
+            sc.shape.ladder_unknowns,
+            sc.shape.factor_entries as f64 / sc.shape.unknowns as f64,
+            sc.shape.max_fill_degree,
         );
     }
     divan::main();

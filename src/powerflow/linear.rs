@@ -1,6 +1,7 @@
 //! Linear solvers for the Newton step `J d = rhs`.
 //!
-//! Both paths share one assembly: every matrix entry of the pattern has a slot in a
+//! The default solver is the structured LU of `structured.rs`; the two pivoted paths
+//! here are the reference and the fallback. Both share one assembly: every matrix entry of the pattern has a slot in a
 //! flat `values` array; elements add their conductances to precomputed slots.
 //! - dense: row-major `m x m`, hand-written LU with partial pivoting (the independent
 //!   reference used in tests, and the fast path for small systems);
@@ -17,7 +18,7 @@ use faer::{Conj, MatMut, Par};
 pub(crate) const NO_SLOT: usize = usize::MAX;
 
 /// Which linear solver a solve used.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum LinearSolverKind {
     /// Dense LU with partial pivoting.
     Dense,
@@ -25,6 +26,13 @@ pub enum LinearSolverKind {
     Sparse,
     /// Dense up to `SolverParameters::dense_max_unknowns` unknowns, sparse above.
     Auto,
+    /// Structure-exploiting sparse LU (the default): an elimination order computed in
+    /// O(nodes) from the chains and junctions of the network, diagonal pivots with a
+    /// threshold test. A step whose pivot fails the test, or a network whose front is
+    /// too wide, is solved with the pivoted LU of `Auto` instead (and reported as
+    /// `Dense` or `Sparse`).
+    #[default]
+    Structured,
 }
 
 /// Failure of a factorisation.

@@ -13,6 +13,7 @@ mod linear;
 mod network;
 mod solution;
 mod solver;
+mod structured;
 
 #[cfg(test)]
 mod tests;
@@ -25,7 +26,7 @@ pub use solution::{
     ConverterResult, ConverterState, PowerBalance, PowerFlowSolution, SubstationResult,
     SubstationState, TrainResult, TrainState,
 };
-pub use solver::{PowerFlowSolver, SolverParameters, solve};
+pub use solver::{PowerFlowSolver, SolverParameters, StructuredShape, solve};
 
 /// Errors of the power-flow solver.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

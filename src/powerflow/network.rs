@@ -305,12 +305,13 @@ impl Network {
     /// Checks indices and parameter ranges of the network and the trains.
     pub fn validate(&self, trains: &[TrainInjection]) -> Result<(), PowerFlowError> {
         let n = self.node_count;
-        let node = |what: String, idx: usize| -> Result<(), PowerFlowError> {
+        // `what` names the element; built only on error (validation runs every step).
+        let node = |what: &dyn Fn() -> String, idx: usize| -> Result<(), PowerFlowError> {
             if idx < n {
                 Ok(())
             } else {
                 Err(PowerFlowError::BadNodeIndex {
-                    what,
+                    what: what(),
                     node: idx,
                     node_count: n,
                 })
@@ -320,10 +321,10 @@ impl Network {
             what,
             reason: reason.to_string(),
         };
-        node("reference node".into(), self.reference_node)?;
+        node(&|| "reference node".into(), self.reference_node)?;
         for (k, b) in self.branches.iter().enumerate() {
-            node(format!("branch {k} from"), b.from)?;
-            node(format!("branch {k} to"), b.to)?;
+            node(&|| format!("branch {k} from"), b.from)?;
+            node(&|| format!("branch {k} to"), b.to)?;
             if !(b.resistance_ohm.is_finite() && b.resistance_ohm > 0.0) {
                 return Err(invalid(
                     format!("branch {k}"),
@@ -332,20 +333,20 @@ impl Network {
             }
         }
         for s in &self.substations {
-            let what = format!("substation {}", s.id);
-            node(what.clone(), s.pos_node)?;
-            node(what.clone(), s.neg_node)?;
+            let what = || format!("substation {}", s.id);
+            node(&what, s.pos_node)?;
+            node(&what, s.neg_node)?;
             if s.pos_node == s.neg_node {
-                return Err(invalid(what, "pos_node equals neg_node"));
+                return Err(invalid(what(), "pos_node equals neg_node"));
             }
             let e = s.kind.no_load_v();
             let rs = s.kind.internal_resistance_ohm();
             if !(e.is_finite() && e > 0.0) {
-                return Err(invalid(what, "no_load_v must be finite and > 0"));
+                return Err(invalid(what(), "no_load_v must be finite and > 0"));
             }
             if !(rs.is_finite() && rs > 0.0) {
                 return Err(invalid(
-                    what,
+                    what(),
                     "internal_resistance_ohm must be finite and > 0",
                 ));
             }
@@ -358,16 +359,16 @@ impl Network {
             {
                 if !(uth.is_finite() && uth >= e) {
                     return Err(invalid(
-                        what,
+                        what(),
                         "inversion_threshold_v must be finite and >= no_load_v",
                     ));
                 }
                 if !(eta > 0.0 && eta <= 1.0) {
-                    return Err(invalid(what, "inversion_efficiency must be in (0, 1]"));
+                    return Err(invalid(what(), "inversion_efficiency must be in (0, 1]"));
                 }
                 if !(pmax > 0.0) {
                     return Err(invalid(
-                        what,
+                        what(),
                         "max_inversion_power_w must be > 0 (may be infinite)",
                     ));
                 }
@@ -375,53 +376,53 @@ impl Network {
                 // Rs * P_dc < U_th^2 (see device.rs).
                 if pmax.is_finite() && rs * (pmax / eta) >= uth * uth {
                     return Err(invalid(
-                        what,
+                        what(),
                         "Rs * max_inversion_power_w / efficiency must be < threshold^2",
                     ));
                 }
             }
         }
         for c in &self.converters {
-            let what = format!("converter {}", c.id);
+            let what = || format!("converter {}", c.id);
             for idx in [
                 c.input_pos_node,
                 c.input_neg_node,
                 c.output_pos_node,
                 c.output_neg_node,
             ] {
-                node(what.clone(), idx)?;
+                node(&what, idx)?;
             }
             if c.input_pos_node == c.input_neg_node || c.output_pos_node == c.output_neg_node {
-                return Err(invalid(what, "pos node equals neg node on a side"));
+                return Err(invalid(what(), "pos node equals neg node on a side"));
             }
             let (vs, rd, pmax, eta) = (c.set_point_v, c.droop_ohm, c.max_power_w, c.efficiency);
             if !(vs.is_finite() && vs > 0.0) {
-                return Err(invalid(what, "set_point_v must be finite and > 0"));
+                return Err(invalid(what(), "set_point_v must be finite and > 0"));
             }
             if !(rd.is_finite() && rd > 0.0) {
-                return Err(invalid(what, "droop_ohm must be finite and > 0"));
+                return Err(invalid(what(), "droop_ohm must be finite and > 0"));
             }
             if !(eta > 0.0 && eta <= 1.0) {
-                return Err(invalid(what, "efficiency must be in (0, 1]"));
+                return Err(invalid(what(), "efficiency must be in (0, 1]"));
             }
             // The feeding limit must lie on the droop line: u (V_set - u) / R_d = P_max
             // needs a real root, 4 R_d P_max < V_set^2 (see device.rs).
             if !(pmax > 0.0) || (pmax.is_finite() && 4.0 * rd * pmax >= vs * vs) {
                 return Err(invalid(
-                    what,
+                    what(),
                     "need max_power_w > 0 and 4 droop_ohm max_power_w < set_point_v^2",
                 ));
             }
         }
         for (k, t) in trains.iter().enumerate() {
-            let what = format!("train {k}");
-            node(what.clone(), t.pos_node)?;
-            node(what.clone(), t.neg_node)?;
+            let what = || format!("train {k}");
+            node(&what, t.pos_node)?;
+            node(&what, t.neg_node)?;
             if t.pos_node == t.neg_node && t.requested_power_w != 0.0 {
-                return Err(invalid(what, "pos_node equals neg_node"));
+                return Err(invalid(what(), "pos_node equals neg_node"));
             }
             if !t.requested_power_w.is_finite() {
-                return Err(invalid(what, "requested_power_w must be finite"));
+                return Err(invalid(what(), "requested_power_w must be finite"));
             }
             let l = &t.limits;
             let derating_ok = (l.traction_zero_v == 0.0 && l.traction_full_v == 0.0)
@@ -431,13 +432,13 @@ impl Network {
                     && l.traction_full_v > l.traction_zero_v);
             if !derating_ok {
                 return Err(invalid(
-                    what,
+                    what(),
                     "need 0 <= traction_zero_v < traction_full_v (or both 0: no derating)",
                 ));
             }
             if !(l.max_traction_current_a > 0.0) {
                 return Err(invalid(
-                    what,
+                    what(),
                     "max_traction_current_a must be > 0 (may be infinite)",
                 ));
             }
@@ -449,7 +450,7 @@ impl Network {
                     && l.regen_curtail_end_v > l.regen_curtail_start_v);
             if !curtail_ok {
                 return Err(invalid(
-                    what,
+                    what(),
                     "need 0 < regen_curtail_start_v < regen_curtail_end_v (or both infinite)",
                 ));
             }

@@ -116,7 +116,7 @@ pub struct TrainResult {
 /// regenerated power fed in; `demand_w` = traction consumption + conductor, substation
 /// internal, inversion, converter and leakage losses + power returned by inverters and
 /// MVDC stations.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct PowerBalance {
     pub supply_w: f64,
     pub demand_w: f64,
@@ -131,8 +131,9 @@ pub struct PowerBalance {
     pub relative_error: f64,
 }
 
-/// An accepted operating point of the network.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// An accepted operating point of the network. `Default` is an empty solution, to be
+/// filled by [`PowerFlowSolver::solve_into`](super::PowerFlowSolver::solve_into).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct PowerFlowSolution {
     /// Voltage of every node against the reference node (reference = 0).
     pub node_voltages_v: Vec<f64>,

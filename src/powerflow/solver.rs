@@ -48,6 +48,7 @@ use super::solution::{
     ConverterResult, ConverterState, PowerBalance, PowerFlowSolution, SubstationResult,
     SubstationState, TrainResult, TrainState,
 };
+use super::structured::{StructuredLu, Topology};
 
 /// Numerical settings of the power-flow solver.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -107,7 +108,7 @@ pub struct SolverParameters {
 impl Default for SolverParameters {
     fn default() -> Self {
         Self {
-            linear_solver: LinearSolverKind::Auto,
+            linear_solver: LinearSolverKind::Structured,
             dense_max_unknowns: 40,
             max_iterations: 60,
             voltage_tolerance_rel: 1e-6,
@@ -161,9 +162,10 @@ impl Stamp {
     }
 }
 
-/// Linear-algebra backend and matrix layout.
+/// The partially pivoted LU paths (dense, faer sparse): matrix layout and workspaces.
+/// Used when requested, and as the fallback of the structured solver.
 #[derive(Debug, Default)]
-struct Linear {
+struct Pivoted {
     use_dense: bool,
     dense: DenseLu,
     sparse: SparseLu,
@@ -173,23 +175,22 @@ struct Linear {
     /// unknown index -> node.
     node_of: Vec<usize>,
     diag: Vec<usize>,
-    branch_st: Vec<Stamp>,
-    /// Substations first, then trains, then converter output sides.
-    dev_st: Vec<Stamp>,
-    /// Converter input sides (self terms).
-    conv_in_st: Vec<Stamp>,
+    /// One stamp per two-terminal element, in the order of `Topology::two`.
+    two_st: Vec<Stamp>,
     /// Converter coupling terms: rows input (pos, neg) x columns output (pos, neg):
     /// (ip,op), (ip,on), (in,op), (in,on).
     conv_x_st: Vec<[usize; 4]>,
+    /// Right-hand side in unknown order.
+    rhs: Vec<f64>,
 }
 
-impl Linear {
-    fn build(&mut self, net: &Network, trains: &[TrainInjection], params: &SolverParameters) {
-        let n = net.node_count;
+impl Pivoted {
+    fn build(&mut self, topo: &Topology, use_dense: bool) {
+        let n = topo.node_count;
         self.unk.clear();
         self.node_of.clear();
         for node in 0..n {
-            if node == net.reference_node {
+            if node == topo.reference {
                 self.unk.push(NO_SLOT);
             } else {
                 self.unk.push(self.node_of.len());
@@ -197,38 +198,20 @@ impl Linear {
             }
         }
         let m = self.node_of.len();
-        self.use_dense = match params.linear_solver {
-            LinearSolverKind::Dense => true,
-            LinearSolverKind::Sparse => false,
-            LinearSolverKind::Auto => m <= params.dense_max_unknowns,
-        };
-        let pairs = net
-            .branches
+        self.use_dense = use_dense;
+        let pairs = topo
+            .two
             .iter()
-            .map(|b| (b.from, b.to))
-            .chain(net.substations.iter().map(|s| (s.pos_node, s.neg_node)))
-            .chain(trains.iter().map(|t| (t.pos_node, t.neg_node)))
-            .chain(net.converters.iter().flat_map(|c| {
-                let (ip, ineg, op, on) = (
-                    c.input_pos_node,
-                    c.input_neg_node,
-                    c.output_pos_node,
-                    c.output_neg_node,
-                );
-                [
-                    (op, on),
-                    (ip, ineg),
-                    (ip, op),
-                    (ip, on),
-                    (ineg, op),
-                    (ineg, on),
-                ]
+            .map(|&[a, b]| (a as usize, b as usize))
+            .chain(topo.coupling.iter().flat_map(|&[ip, ineg, op, on]| {
+                let (ip, ineg, op, on) = (ip as usize, ineg as usize, op as usize, on as usize);
+                [(ip, op), (ip, on), (ineg, op), (ineg, on)]
             }));
         if self.use_dense {
             self.dense.set_size(m);
         } else {
             self.sparse.begin(m);
-            for (a, b) in pairs.clone() {
+            for (a, b) in pairs {
                 let (ua, ub) = (self.unk[a], self.unk[b]);
                 if ua != NO_SLOT && ub != NO_SLOT {
                     self.sparse.add_entry(ua, ub);
@@ -261,37 +244,19 @@ impl Linear {
         diag.clear();
         diag.extend((0..m).map(|k| slot(self, k, k)));
         self.diag = diag;
-        let mut bst = std::mem::take(&mut self.branch_st);
-        bst.clear();
-        bst.extend(net.branches.iter().map(|b| stamp(self, b.from, b.to)));
-        self.branch_st = bst;
-        let mut dst = std::mem::take(&mut self.dev_st);
-        dst.clear();
-        dst.extend(
-            net.substations
+        let mut st = std::mem::take(&mut self.two_st);
+        st.clear();
+        st.extend(
+            topo.two
                 .iter()
-                .map(|s| stamp(self, s.pos_node, s.neg_node)),
+                .map(|&[a, b]| stamp(self, a as usize, b as usize)),
         );
-        dst.extend(trains.iter().map(|t| stamp(self, t.pos_node, t.neg_node)));
-        dst.extend(
-            net.converters
-                .iter()
-                .map(|c| stamp(self, c.output_pos_node, c.output_neg_node)),
-        );
-        self.dev_st = dst;
-        let mut cst = std::mem::take(&mut self.conv_in_st);
-        cst.clear();
-        cst.extend(
-            net.converters
-                .iter()
-                .map(|c| stamp(self, c.input_pos_node, c.input_neg_node)),
-        );
-        self.conv_in_st = cst;
+        self.two_st = st;
         let mut xst = std::mem::take(&mut self.conv_x_st);
         xst.clear();
-        xst.extend(net.converters.iter().map(|c| {
-            let (ip, ineg) = (self.unk[c.input_pos_node], self.unk[c.input_neg_node]);
-            let (op, on) = (self.unk[c.output_pos_node], self.unk[c.output_neg_node]);
+        xst.extend(topo.coupling.iter().map(|&[ip, ineg, op, on]| {
+            let (ip, ineg) = (self.unk[ip as usize], self.unk[ineg as usize]);
+            let (op, on) = (self.unk[op as usize], self.unk[on as usize]);
             [
                 slot(self, ip, op),
                 slot(self, ip, on),
@@ -309,34 +274,205 @@ impl Linear {
         self.values.resize(len, 0.0);
     }
 
-    /// Starts an assembly: zero values, add leakage and branch conductances.
-    fn assemble_base(&mut self, net: &Network, leak: f64) {
+    /// Assembles the matrix from the element conductances `g` (see [`Topology`]) and
+    /// solves in place (`b` indexed by node).
+    fn solve(&mut self, g: &[f64], leak: f64, b: &mut [f64]) -> Result<(), Singular> {
         self.values.fill(0.0);
         for &d in &self.diag {
             self.values[d] += leak;
         }
-        for (st, b) in self.branch_st.iter().zip(&net.branches) {
-            st.add(&mut self.values, 1.0 / b.resistance_ohm);
+        for (st, &gv) in self.two_st.iter().zip(g) {
+            st.add(&mut self.values, gv);
         }
-    }
-
-    /// Adds a converter's coupling `g_x = d i_in / d u_out` (input current leaving the
-    /// input positive node, output voltage `V_op - V_on`).
-    fn add_coupling(&mut self, c: usize, gx: f64) {
-        let [pp, pn, np, nn] = self.conv_x_st[c];
-        for (slot, sign) in [(pp, 1.0), (pn, -1.0), (np, -1.0), (nn, 1.0)] {
-            if slot != NO_SLOT {
-                self.values[slot] += sign * gx;
+        let nt = self.two_st.len();
+        for (x, &gx) in self.conv_x_st.iter().zip(&g[nt..]) {
+            let [pp, pn, np, nn] = *x;
+            for (slot, sign) in [(pp, 1.0), (pn, -1.0), (np, -1.0), (nn, 1.0)] {
+                if slot != NO_SLOT {
+                    self.values[slot] += sign * gx;
+                }
             }
         }
+        self.rhs.clear();
+        self.rhs.extend(self.node_of.iter().map(|&i| b[i]));
+        let r = if self.use_dense {
+            self.dense.solve(&self.values, &mut self.rhs)
+        } else {
+            self.sparse.solve(&self.values, &mut self.rhs)
+        };
+        for (&i, &x) in self.node_of.iter().zip(&self.rhs) {
+            b[i] = x;
+        }
+        r
+    }
+}
+
+/// Linear-algebra backend of the Newton step: the element conductances of the current
+/// Jacobian, the structured LU (default) and the pivoted LU (on request, or as the
+/// fallback when the structured LU meets a small pivot or a too wide front).
+///
+/// Element order (the index into `g`, see [`Topology`]): branches, substations, trains,
+/// converter outputs, converter inputs (two-terminal), then converter couplings.
+#[derive(Debug, Default)]
+struct Linear {
+    kind: LinearSolverKind,
+    dense_max_unknowns: usize,
+    leak: f64,
+    topo: Topology,
+    g: Vec<f64>,
+    /// Offsets into `g`: devices (substations, trains, converter outputs), converter
+    /// inputs, couplings.
+    dev0: usize,
+    cin0: usize,
+    cx0: usize,
+    structured: StructuredLu,
+    /// The structured analysis of the current topology succeeded.
+    structured_ok: bool,
+    pivoted: Pivoted,
+    pivoted_ready: bool,
+    /// Backend used by the last solve.
+    last_used: LinearSolverKind,
+    /// Copy of the right-hand side (restarted on the pivoted path after a failure).
+    backup: Vec<f64>,
+    /// Structured solves that fell back to the pivoted LU (statistics).
+    fallbacks: usize,
+}
+
+/// Element terminals of a network with its trains, in the order of [`Linear`].
+pub(super) fn fill_topology(t: &mut Topology, net: &Network, trains: &[TrainInjection]) {
+    t.clear();
+    t.node_count = net.node_count;
+    t.reference = net.reference_node;
+    let pair = |a: usize, b: usize| [a as u32, b as u32];
+    t.two
+        .extend(net.branches.iter().map(|b| pair(b.from, b.to)));
+    t.branches = net.branches.len();
+    t.two
+        .extend(net.substations.iter().map(|s| pair(s.pos_node, s.neg_node)));
+    let tr0 = t.two.len();
+    t.two
+        .extend(trains.iter().map(|tr| pair(tr.pos_node, tr.neg_node)));
+    t.free = (tr0, t.two.len());
+    t.two.extend(
+        net.converters
+            .iter()
+            .map(|c| pair(c.output_pos_node, c.output_neg_node)),
+    );
+    t.two.extend(
+        net.converters
+            .iter()
+            .map(|c| pair(c.input_pos_node, c.input_neg_node)),
+    );
+    t.coupling.extend(net.converters.iter().map(|c| {
+        [
+            c.input_pos_node as u32,
+            c.input_neg_node as u32,
+            c.output_pos_node as u32,
+            c.output_neg_node as u32,
+        ]
+    }));
+}
+
+impl Linear {
+    /// Sets up the element list of a network with its trains, the constant branch
+    /// conductances and the analysis of the chosen backend.
+    fn prepare(&mut self, net: &Network, trains: &[TrainInjection], params: &SolverParameters) {
+        fill_topology(&mut self.topo, net, trains);
+        let t = &self.topo;
+        let nc = net.converters.len();
+        self.dev0 = net.branches.len();
+        self.cin0 = t.two.len() - nc;
+        self.cx0 = t.two.len();
+        self.g.clear();
+        self.g
+            .extend(net.branches.iter().map(|b| 1.0 / b.resistance_ohm));
+        self.g.resize(t.two.len() + nc, 0.0);
+        self.leak = params.leakage_conductance_s;
+        self.kind = params.linear_solver;
+        self.dense_max_unknowns = params.dense_max_unknowns;
+        self.pivoted_ready = false;
+        self.structured_ok = false;
+        let unknowns = net.node_count - usize::from(net.reference_node < net.node_count);
+        match self.kind {
+            LinearSolverKind::Structured => {
+                self.structured_ok = self.structured.analyse(&self.topo).is_ok();
+            }
+            LinearSolverKind::Dense => self.build_pivoted(true),
+            LinearSolverKind::Sparse => self.build_pivoted(false),
+            LinearSolverKind::Auto => self.build_pivoted(unknowns <= self.dense_max_unknowns),
+        }
     }
 
-    fn solve(&mut self, rhs: &mut [f64]) -> Result<(), Singular> {
-        if self.use_dense {
-            self.dense.solve(&self.values, rhs)
-        } else {
-            self.sparse.solve(&self.values, rhs)
+    fn build_pivoted(&mut self, use_dense: bool) {
+        self.pivoted.build(&self.topo, use_dense);
+        self.pivoted_ready = true;
+    }
+
+    /// Branch conductances `1 / R`.
+    fn branch_g(&self) -> &[f64] {
+        &self.g[..self.dev0]
+    }
+
+    /// Slope of device `k` (substations, then trains, then converter outputs).
+    #[inline]
+    fn set_device(&mut self, k: usize, g: f64) {
+        self.g[self.dev0 + k] = g;
+    }
+
+    /// Slope of converter `c`'s input side.
+    #[inline]
+    fn set_conv_in(&mut self, c: usize, g: f64) {
+        self.g[self.cin0 + c] = g;
+    }
+
+    /// Converter `c`'s coupling `g_x = d i_in / d u_out` (input current leaving the
+    /// input positive node, output voltage `V_op - V_on`).
+    #[inline]
+    fn set_coupling(&mut self, c: usize, gx: f64) {
+        self.g[self.cx0 + c] = gx;
+    }
+
+    /// Solves `J x = b` in place; `b` is indexed by node, its reference entry must be 0
+    /// and stays 0.
+    fn solve(&mut self, b: &mut [f64]) -> Result<(), Singular> {
+        if self.kind == LinearSolverKind::Structured && self.structured_ok {
+            self.backup.clear();
+            self.backup.extend_from_slice(b);
+            match self.structured.factor_solve(&self.g, self.leak, b) {
+                Ok(()) => {
+                    self.last_used = LinearSolverKind::Structured;
+                    return if b.iter().all(|x| x.is_finite()) {
+                        Ok(())
+                    } else {
+                        Err(Singular)
+                    };
+                }
+                Err(_) => {
+                    self.fallbacks += 1;
+                    b.copy_from_slice(&self.backup);
+                }
+            }
         }
+        if !self.pivoted_ready {
+            let unknowns = self.pivoted_unknowns();
+            self.build_pivoted(unknowns <= self.dense_max_unknowns);
+        }
+        self.last_used = if self.pivoted.use_dense {
+            LinearSolverKind::Dense
+        } else {
+            LinearSolverKind::Sparse
+        };
+        self.pivoted.solve(&self.g, self.leak, b)?;
+        if b.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(Singular)
+        }
+    }
+
+    fn pivoted_unknowns(&self) -> usize {
+        let t = &self.topo;
+        t.node_count - usize::from(t.reference < t.node_count)
     }
 }
 
@@ -374,6 +510,8 @@ struct Problem<'a> {
     tms: &'a [TrainModel],
     convs: &'a [ConvModel],
     params: &'a SolverParameters,
+    /// Branch conductances `1 / R`.
+    gb: &'a [f64],
     v_ref: f64,
     /// Bound on |device voltage| (see `voltage_cap`).
     u_cap: f64,
@@ -406,27 +544,26 @@ impl Problem<'_> {
     }
 
     /// Fills `e.f`, `e.pts`, `e.merit`, `e.max_f`, `e.valid` from `e.v`.
-    fn evaluate(&self, unk: &[usize], e: &mut Eval) {
+    fn evaluate(&self, e: &mut Eval) {
         let net = self.net;
         let r = net.reference_node;
         let leak = self.params.leakage_conductance_s;
         let umin = self.params.min_train_voltage_v;
-        e.f.clear();
         e.f.resize(net.node_count, 0.0);
         e.pts.clear();
         e.cin.clear();
         e.valid = true;
         e.out_of_box = false;
         let cap = self.u_cap;
-        for i in 0..net.node_count {
-            if i != r {
-                let c = leak * e.v[i];
-                e.f[i] += c;
-                e.f[r] -= c;
-            }
+        let mut leak_sum = 0.0;
+        for (i, (fi, &vi)) in e.f.iter_mut().zip(&e.v).enumerate() {
+            let c = if i == r { 0.0 } else { leak * vi };
+            *fi = c;
+            leak_sum += c;
         }
-        for b in &net.branches {
-            let c = (e.v[b.from] - e.v[b.to]) / b.resistance_ohm;
+        e.f[r] -= leak_sum;
+        for (b, &g) in net.branches.iter().zip(self.gb) {
+            let c = (e.v[b.from] - e.v[b.to]) * g;
             e.f[b.from] += c;
             e.f[b.to] -= c;
         }
@@ -493,7 +630,7 @@ impl Problem<'_> {
         let mut merit = 0.0;
         let mut max_f: f64 = 0.0;
         for (i, &fi) in e.f.iter().enumerate() {
-            if unk[i] != NO_SLOT {
+            if i != r {
                 merit += fi * fi;
             }
             max_f = max_f.max(fi.abs());
@@ -533,26 +670,17 @@ struct NewtonState {
 }
 
 impl NewtonState {
-    fn trial_at(&mut self, prob: &Problem, lin: &Linear, alpha: f64) {
+    /// Evaluates `cur.v + alpha d` into `trial` (`d` is 0 at the reference).
+    fn trial_at(&mut self, prob: &Problem, alpha: f64) {
         let t = &mut self.trial;
         t.v.clear();
-        t.v.extend(self.cur.v.iter().enumerate().map(|(i, &v)| {
-            let k = lin.unk[i];
-            if k == NO_SLOT {
-                0.0
-            } else {
-                v + alpha * self.d[k]
-            }
-        }));
-        prob.evaluate(&lin.unk, t);
+        t.v.extend(self.cur.v.iter().zip(&self.d).map(|(&v, &d)| v + alpha * d));
+        prob.evaluate(t);
     }
 
     /// Applies the kink-stepping limiters of every device to the step `self.d`.
-    fn dead_zone_cap(&self, prob: &Problem, lin: &Linear, mut alpha: f64) -> f64 {
-        let du_of = |node: usize| {
-            let k = lin.unk[node];
-            if k == NO_SLOT { 0.0 } else { self.d[k] }
-        };
+    fn dead_zone_cap(&self, prob: &Problem, mut alpha: f64) -> f64 {
+        let du_of = |node: usize| self.d[node];
         let tol = prob.params.kink_tolerance_rel;
         for (t, m) in prob.trains.iter().zip(prob.tms) {
             let u = self.cur.v[t.pos_node] - self.cur.v[t.neg_node];
@@ -592,7 +720,7 @@ impl NewtonState {
         self.other.clear();
         self.other.resize(ndev, Piece::TrIdle);
         self.last_iterations = 0;
-        prob.evaluate(&lin.unk, &mut self.cur);
+        prob.evaluate(&mut self.cur);
         if !self.cur.valid {
             return Err(Fail::InvalidStart);
         }
@@ -601,7 +729,6 @@ impl NewtonState {
         for it in 1..=p.max_iterations {
             self.last_iterations = it;
             // Jacobian at the current iterate.
-            lin.assemble_base(prob.net, p.leakage_conductance_s);
             for k in 0..ndev {
                 let pt = self.cur.pts[k];
                 let mut g = pt.g;
@@ -620,7 +747,7 @@ impl NewtonState {
                     let u = self.cur.v[a] - self.cur.v[b];
                     g = if u > 0.0 { (pt.i / u).max(0.0) } else { 0.0 };
                 }
-                lin.dev_st[k].add(&mut lin.values, g);
+                lin.set_device(k, g);
             }
             for (c, ci) in self.cur.cin.iter().enumerate() {
                 let mut g_in = ci.g_in;
@@ -632,7 +759,7 @@ impl NewtonState {
                     let u = self.cur.v[a] - self.cur.v[b];
                     g_in = if u > 0.0 { (ci.i / u).max(0.0) } else { 0.0 };
                 }
-                lin.conv_in_st[c].add(&mut lin.values, g_in);
+                lin.set_conv_in(c, g_in);
                 // Coupling, averaged like the output slope for a chattering converter
                 // (the efficiency factor switches at V_set).
                 let k = nc0 + c;
@@ -647,20 +774,22 @@ impl NewtonState {
                         g_x = 0.5 * (g_x + g2);
                     }
                 }
-                lin.add_coupling(c, g_x);
+                lin.set_coupling(c, g_x);
             }
+            let r = prob.net.reference_node;
             self.d.clear();
-            self.d.extend(lin.node_of.iter().map(|&i| -self.cur.f[i]));
+            self.d.extend(self.cur.f.iter().map(|&f| -f));
+            self.d[r] = 0.0;
             lin.solve(&mut self.d).map_err(|_| Fail::Singular)?;
 
             let raw = self.d.iter().fold(0.0f64, |a, &x| a.max(x.abs()));
             let vscale = self.cur.v.iter().fold(1.0f64, |a, &x| a.max(x.abs()));
             let max_step = p.max_step_rel * prob.v_ref;
             let mut alpha = if raw > max_step { max_step / raw } else { 1.0 };
-            alpha = self.dead_zone_cap(prob, lin, alpha);
+            alpha = self.dead_zone_cap(prob, alpha);
             let use_ls = it >= p.line_search_from_iteration
                 || raw > p.line_search_large_step_rel * prob.v_ref;
-            self.trial_at(prob, lin, alpha);
+            self.trial_at(prob, alpha);
             if self.trial.out_of_box {
                 box_hits += 1;
                 if box_hits >= p.box_exit_limit {
@@ -686,7 +815,7 @@ impl NewtonState {
                     if alpha < p.line_search_min_step {
                         break;
                     }
-                    self.trial_at(prob, lin, alpha);
+                    self.trial_at(prob, alpha);
                     if self.trial.valid && self.trial.merit < best.0 {
                         best = (self.trial.merit, alpha);
                     }
@@ -696,7 +825,7 @@ impl NewtonState {
                     if !best.0.is_finite() {
                         return Err(Fail::NoValidStep);
                     }
-                    self.trial_at(prob, lin, best.1);
+                    self.trial_at(prob, best.1);
                 }
             }
             if self.trial.merit >= self.cur.merit {
@@ -724,6 +853,11 @@ impl NewtonState {
 }
 
 /// Traction power-flow solver with reusable workspaces (one per thread).
+///
+/// In a simulation loop keep one solver and two solutions, and alternate them:
+/// `solver.solve_into(&net, &trains, Some(&prev.node_voltages_v), &mut next)`, then
+/// `std::mem::swap(&mut prev, &mut next)`. After the first steps nothing is allocated
+/// (unless the network grows).
 #[derive(Debug, Default)]
 pub struct PowerFlowSolver {
     params: SolverParameters,
@@ -732,7 +866,36 @@ pub struct PowerFlowSolver {
     subs: Vec<SubModel>,
     tms: Vec<TrainModel>,
     convs: Vec<ConvModel>,
+    /// Branch conductances of the current network.
+    gb: Vec<f64>,
+    /// Flat start of the current network (computed only when needed).
+    flat: Vec<f64>,
     lo_v: Vec<f64>,
+}
+
+/// Shape of a structured factorisation (see [`LinearSolverKind::Structured`]). A
+/// factorisation costs O(`factor_entries`); on railway lines `factor_entries /
+/// unknowns` and `max_fill_degree` stay bounded whatever the number of trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StructuredShape {
+    pub unknowns: usize,
+    /// Unknowns eliminated in ladder sweeps (train nodes between two junctions).
+    pub ladder_unknowns: usize,
+    /// Off-diagonal entries of the stored upper factor.
+    pub factor_entries: usize,
+    /// Largest number of fill neighbours of one pivot.
+    pub max_fill_degree: usize,
+}
+
+/// Operating point of one substation, as reported (without its id).
+struct SubPoint {
+    voltage_v: f64,
+    current_a: f64,
+    source_power_w: f64,
+    internal_loss_w: f64,
+    returned_power_w: f64,
+    inversion_loss_w: f64,
+    state: SubstationState,
 }
 
 impl PowerFlowSolver {
@@ -747,6 +910,30 @@ impl PowerFlowSolver {
         &self.params
     }
 
+    /// Number of linear solves that fell back from the structured LU to the pivoted LU
+    /// (small pivot or too wide front) since the solver was created.
+    pub fn linear_fallbacks(&self) -> usize {
+        self.lin.fallbacks
+    }
+
+    /// Number of structured analyses (element patterns not seen in the previous
+    /// solve) since the solver was created.
+    pub fn structured_analyses(&self) -> u64 {
+        self.lin.structured.analyses
+    }
+
+    /// Shape of the structured factorisation of the last solved network (zero when
+    /// another linear solver is configured).
+    pub fn structured_shape(&self) -> StructuredShape {
+        let s = &self.lin.structured;
+        StructuredShape {
+            unknowns: s.unknowns(),
+            ladder_unknowns: s.ladder_unknowns(),
+            factor_entries: s.fill_entries(),
+            max_fill_degree: s.max_fill_degree(),
+        }
+    }
+
     /// Solves the network with the given trains. `warm_start`: node voltages of a
     /// previous solution of a network with the same node numbering (e.g.
     /// `PowerFlowSolution::node_voltages_v`); its length must equal `node_count`.
@@ -756,6 +943,21 @@ impl PowerFlowSolver {
         trains: &[TrainInjection],
         warm_start: Option<&[f64]>,
     ) -> Result<PowerFlowSolution, PowerFlowError> {
+        let mut out = PowerFlowSolution::default();
+        self.solve_into(net, trains, warm_start, &mut out)?;
+        Ok(out)
+    }
+
+    /// Like [`solve`](Self::solve), writing the solution into `out` and reusing its
+    /// vectors (and its id strings), so that a simulation loop allocates nothing. On
+    /// error `out` is left unchanged.
+    pub fn solve_into(
+        &mut self,
+        net: &Network,
+        trains: &[TrainInjection],
+        warm_start: Option<&[f64]>,
+        out: &mut PowerFlowSolution,
+    ) -> Result<(), PowerFlowError> {
         net.validate(trains)?;
         if let Some(w) = warm_start {
             if w.len() != net.node_count {
@@ -772,35 +974,66 @@ impl PowerFlowSolver {
             }
         }
         let params = self.params.clone();
-        self.lin.build(net, trains, &params);
+        self.lin.prepare(net, trains, &params);
+        self.gb.clear();
+        self.gb.extend_from_slice(self.lin.branch_g());
         self.subs.clear();
         self.subs
             .extend(net.substations.iter().map(|s| SubModel::new(&s.kind)));
         self.convs.clear();
         self.convs.extend(net.converters.iter().map(ConvModel::new));
         let v_ref = reference_voltage(net, trains);
-        let flat = self.flat_start(net, trains, &params, v_ref)?;
-
         let u_cap = voltage_cap(net, trains) * params.voltage_box_factor;
+        let gb = std::mem::take(&mut self.gb);
         let mut ctx = Ctx {
             net,
             trains,
             params: &params,
+            gb: &gb,
             v_ref,
             u_cap,
             total: 0,
         };
+        let r = self.solve_ctx(&mut ctx, warm_start, out);
+        self.gb = gb;
+        r
+    }
 
+    fn solve_ctx(
+        &mut self,
+        ctx: &mut Ctx,
+        warm_start: Option<&[f64]>,
+        out: &mut PowerFlowSolution,
+    ) -> Result<(), PowerFlowError> {
         // Full demand: Newton from the warm start, then from the flat start, then the
-        // secant variant from the flat start.
+        // secant variant from the flat start (the flat start is computed only when the
+        // warm start fails).
         let mut last_fail = Fail::MaxIterations;
-        let tries = warm_start
-            .into_iter()
-            .map(|w| (w, false))
-            .chain([(flat.as_slice(), false), (flat.as_slice(), true)]);
-        for (start, secant) in tries {
-            match self.attempt(&mut ctx, 1.0, start, secant) {
-                Ok(it) => return self.build_solution(&ctx, 1.0, false, it),
+        if let Some(w) = warm_start {
+            match self.attempt(ctx, 1.0, w, false) {
+                Ok(it) => return self.build_solution(ctx, 1.0, false, it, out),
+                Err(f) => last_fail = f,
+            }
+        }
+        let mut flat = std::mem::take(&mut self.flat);
+        let r = self
+            .flat_start(ctx, &mut flat)
+            .and_then(|()| self.solve_from_flat(ctx, &flat, last_fail, out));
+        self.flat = flat;
+        r
+    }
+
+    fn solve_from_flat(
+        &mut self,
+        ctx: &mut Ctx,
+        flat: &[f64],
+        mut last_fail: Fail,
+        out: &mut PowerFlowSolution,
+    ) -> Result<(), PowerFlowError> {
+        let (trains, params) = (ctx.trains, ctx.params);
+        for secant in [false, true] {
+            match self.attempt(ctx, 1.0, flat, secant) {
+                Ok(it) => return self.build_solution(ctx, 1.0, false, it, out),
                 Err(f) => last_fail = f,
             }
         }
@@ -822,8 +1055,8 @@ impl PowerFlowSolver {
         // scale is the served fraction (domain.md section 3: scale the demands until a
         // solution exists, report the unserved power).
         let mut lo_it = match self
-            .attempt(&mut ctx, 0.0, &flat, false)
-            .or_else(|_| self.attempt(&mut ctx, 0.0, &flat, true))
+            .attempt(ctx, 0.0, flat, false)
+            .or_else(|_| self.attempt(ctx, 0.0, flat, true))
         {
             Ok(it) => it,
             Err(f) => return Err(fail_err(f, ctx.total, self.st.cur.max_f)),
@@ -841,8 +1074,8 @@ impl PowerFlowSolver {
             steps += 1;
             let lam = (lo + h).min(1.0);
             let r = self
-                .attempt(&mut ctx, lam, &lo_v, false)
-                .or_else(|_| self.attempt(&mut ctx, lam, &lo_v, true));
+                .attempt(ctx, lam, &lo_v, false)
+                .or_else(|_| self.attempt(ctx, lam, &lo_v, true));
             match r {
                 Ok(it) => {
                     lo = lam;
@@ -860,8 +1093,8 @@ impl PowerFlowSolver {
         self.st.cur.v.extend_from_slice(&lo_v);
         self.lo_v = lo_v;
         let prob = ctx.problem(&self.subs, &self.tms, &self.convs);
-        prob.evaluate(&self.lin.unk, &mut self.st.cur);
-        self.build_solution(&ctx, lo, lo < 1.0, lo_it)
+        prob.evaluate(&mut self.st.cur);
+        self.build_solution(ctx, lo, lo < 1.0, lo_it, out)
     }
 
     /// One Newton attempt with motoring demands scaled by `scale`.
@@ -893,21 +1126,15 @@ impl PowerFlowSolver {
     }
 
     /// Linear start: substations as E behind Rs (ignoring the diodes), trains as weak
-    /// sources of `v_ref`, plus leakage.
-    fn flat_start(
-        &mut self,
-        net: &Network,
-        trains: &[TrainInjection],
-        params: &SolverParameters,
-        v_ref: f64,
-    ) -> Result<Vec<f64>, PowerFlowError> {
-        let lin = &mut self.lin;
-        lin.assemble_base(net, params.leakage_conductance_s);
-        let mut rhs = vec![0.0; lin.node_of.len()];
+    /// sources of `v_ref`, plus leakage. Written into `flat` (one entry per node).
+    fn flat_start(&mut self, ctx: &Ctx, flat: &mut Vec<f64>) -> Result<(), PowerFlowError> {
+        let (net, trains, params, v_ref) = (ctx.net, ctx.trains, ctx.params, ctx.v_ref);
+        flat.clear();
+        flat.resize(net.node_count, 0.0);
+        let r = net.reference_node;
         let mut inject = |node: usize, c: f64| {
-            let k = lin.unk[node];
-            if k != NO_SLOT {
-                rhs[k] += c;
+            if node != r {
+                flat[node] += c;
             }
         };
         for s in &net.substations {
@@ -929,31 +1156,128 @@ impl PowerFlowSolver {
         }
         let ns = net.substations.len();
         let nt = trains.len();
+        let lin = &mut self.lin;
         for (k, s) in net.substations.iter().enumerate() {
-            lin.dev_st[k].add(&mut lin.values, 1.0 / s.kind.internal_resistance_ohm());
+            lin.set_device(k, 1.0 / s.kind.internal_resistance_ohm());
         }
         for k in 0..nt {
-            lin.dev_st[ns + k].add(&mut lin.values, gt);
+            lin.set_device(ns + k, gt);
         }
         for (k, c) in net.converters.iter().enumerate() {
-            lin.dev_st[ns + nt + k].add(&mut lin.values, 1.0 / c.droop_ohm);
+            lin.set_device(ns + nt + k, 1.0 / c.droop_ohm);
+            lin.set_conv_in(k, 0.0);
+            lin.set_coupling(k, 0.0);
         }
-        lin.solve(&mut rhs)
-            .map_err(|_| PowerFlowError::SingularSystem)?;
-        let mut flat = vec![0.0; net.node_count];
-        for (k, &node) in lin.node_of.iter().enumerate() {
-            flat[node] = rhs[k];
-        }
-        Ok(flat)
+        lin.solve(flat).map_err(|_| PowerFlowError::SingularSystem)
     }
 
+    /// Operating point of substation `k` at the accepted iterate.
+    fn sub_point(&self, net: &Network, k: usize) -> SubPoint {
+        let (s, m) = (&net.substations[k], &self.subs[k]);
+        let v = &self.st.cur.v;
+        let u = v[s.pos_node] - v[s.neg_node];
+        let pt = self.st.cur.pts[k];
+        let current_a = -pt.i;
+        let internal_loss_w = current_a * current_a * m.rs;
+        let (state, source_power_w, returned_power_w, inversion_loss_w) = match pt.piece {
+            Piece::SubConducting => (SubstationState::Conducting, m.e * current_a, 0.0, 0.0),
+            Piece::SubInverting | Piece::SubAtLimit => {
+                // DC power behind Rs: (u - I Rs) I.
+                let pdc = u * pt.i - internal_loss_w;
+                let st = if pt.piece == Piece::SubAtLimit {
+                    SubstationState::AtLimit
+                } else {
+                    SubstationState::Inverting
+                };
+                (st, 0.0, m.eta * pdc, (1.0 - m.eta) * pdc)
+            }
+            _ => (SubstationState::Blocked, 0.0, 0.0, 0.0),
+        };
+        SubPoint {
+            voltage_v: u,
+            current_a,
+            source_power_w,
+            internal_loss_w,
+            returned_power_w,
+            inversion_loss_w,
+            state,
+        }
+    }
+
+    /// Operating point of train `k` at the accepted iterate.
+    fn train_point(&self, trains: &[TrainInjection], ns: usize, k: usize) -> TrainResult {
+        let (t, m) = (&trains[k], &self.tms[k]);
+        let v = &self.st.cur.v;
+        let u = v[t.pos_node] - v[t.neg_node];
+        let pt = self.st.cur.pts[ns + k];
+        let delivered = u * pt.i;
+        let curtailed_power_w = m.curtailed_w(pt.piece, u, pt.i);
+        let unserved_power_w = if t.requested_power_w > 0.0 {
+            (t.requested_power_w - delivered).max(0.0)
+        } else {
+            0.0
+        };
+        let state = match pt.piece {
+            Piece::TrFull => TrainState::Motoring,
+            Piece::TrDerated => TrainState::Derated,
+            Piece::TrCutOff => TrainState::CutOff,
+            Piece::TrCurrentLimited => TrainState::CurrentLimited,
+            Piece::RgFull => TrainState::Regenerating,
+            Piece::RgCurtailed => TrainState::Curtailed,
+            Piece::RgZero => TrainState::FullyCurtailed,
+            _ => TrainState::Idle,
+        };
+        TrainResult {
+            voltage_v: u,
+            current_a: pt.i,
+            requested_power_w: t.requested_power_w,
+            delivered_power_w: delivered,
+            curtailed_power_w,
+            unserved_power_w,
+            state,
+        }
+    }
+
+    /// Operating point of converter `k` at the accepted iterate (id left empty).
+    fn conv_point(&self, net: &Network, ns: usize, nt: usize, k: usize) -> ConverterResult {
+        let (c, m) = (&net.converters[k], &self.convs[k]);
+        let e = &self.st.cur;
+        let v = &e.v;
+        let pt = e.pts[ns + nt + k];
+        let ci = e.cin[k];
+        let uo = v[c.output_pos_node] - v[c.output_neg_node];
+        let ui = v[c.input_pos_node] - v[c.input_neg_node];
+        let output_power_w = -uo * pt.i;
+        let input_power_w = m.input_power(pt.piece, uo).0;
+        let loss_w = input_power_w - output_power_w;
+        let state = match pt.piece {
+            Piece::CvFeedLimit | Piece::CvReturnLimit => ConverterState::AtLimit,
+            Piece::CvReturn => ConverterState::Inverting,
+            _ => ConverterState::Conducting,
+        };
+        ConverterResult {
+            id: String::new(),
+            input_voltage_v: ui,
+            input_current_a: ci.i,
+            input_power_w,
+            output_voltage_v: uo,
+            output_current_a: -pt.i,
+            output_power_w,
+            loss_w,
+            state,
+        }
+    }
+
+    /// Checks the accepted iterate (KCL, validity, power balance) and writes the
+    /// solution into `out` (only when every check passes).
     fn build_solution(
         &self,
         ctx: &Ctx,
         served_fraction: f64,
         voltage_collapse: bool,
         iterations: usize,
-    ) -> Result<PowerFlowSolution, PowerFlowError> {
+        out: &mut PowerFlowSolution,
+    ) -> Result<(), PowerFlowError> {
         let (net, trains, params) = (ctx.net, ctx.trains, ctx.params);
         let total_iterations = ctx.total;
         let e = &self.st.cur;
@@ -964,128 +1288,39 @@ impl PowerFlowSolver {
                 max_kcl_residual_a: e.max_f,
             });
         }
+        // Totals first (nothing is written before the balance check passes).
         let mut conductor_loss_w = 0.0;
-        let branch_currents_a: Vec<f64> = net
-            .branches
-            .iter()
-            .map(|b| {
-                let c = (v[b.from] - v[b.to]) / b.resistance_ohm;
-                conductor_loss_w += c * c * b.resistance_ohm;
-                c
-            })
-            .collect();
+        for (b, &g) in net.branches.iter().zip(ctx.gb) {
+            let dv = v[b.from] - v[b.to];
+            conductor_loss_w += dv * dv * g;
+        }
         let leakage_loss_w: f64 = (0..net.node_count)
             .filter(|&i| i != net.reference_node)
             .map(|i| params.leakage_conductance_s * v[i] * v[i])
             .sum();
-
-        let mut substations = Vec::with_capacity(net.substations.len());
+        let (ns, nt, nc) = (net.substations.len(), trains.len(), net.converters.len());
         let (mut src, mut internal, mut inv_loss, mut returned) = (0.0, 0.0, 0.0, 0.0);
-        for (k, (s, m)) in net.substations.iter().zip(&self.subs).enumerate() {
-            let u = v[s.pos_node] - v[s.neg_node];
-            let pt = e.pts[k];
-            let current_a = -pt.i;
-            let internal_loss_w = current_a * current_a * m.rs;
-            let (state, source_power_w, returned_power_w, inversion_loss_w) = match pt.piece {
-                Piece::SubConducting => (SubstationState::Conducting, m.e * current_a, 0.0, 0.0),
-                Piece::SubInverting | Piece::SubAtLimit => {
-                    // DC power behind Rs: (u - I Rs) I.
-                    let pdc = u * pt.i - internal_loss_w;
-                    let st = if pt.piece == Piece::SubAtLimit {
-                        SubstationState::AtLimit
-                    } else {
-                        SubstationState::Inverting
-                    };
-                    (st, 0.0, m.eta * pdc, (1.0 - m.eta) * pdc)
-                }
-                _ => (SubstationState::Blocked, 0.0, 0.0, 0.0),
-            };
-            src += source_power_w;
-            internal += internal_loss_w;
-            inv_loss += inversion_loss_w;
-            returned += returned_power_w;
-            substations.push(SubstationResult {
-                id: s.id.clone(),
-                voltage_v: u,
-                current_a,
-                power_w: u * current_a,
-                source_power_w,
-                internal_loss_w,
-                returned_power_w,
-                inversion_loss_w,
-                state,
-            });
+        for k in 0..ns {
+            let p = self.sub_point(net, k);
+            src += p.source_power_w;
+            internal += p.internal_loss_w;
+            inv_loss += p.inversion_loss_w;
+            returned += p.returned_power_w;
         }
-
-        let ns = net.substations.len();
-        let mut out_trains = Vec::with_capacity(trains.len());
         let (mut regen, mut traction, mut curtailed, mut unserved) = (0.0, 0.0, 0.0, 0.0);
-        for (k, (t, m)) in trains.iter().zip(&self.tms).enumerate() {
-            let u = v[t.pos_node] - v[t.neg_node];
-            let pt = e.pts[ns + k];
-            let delivered = u * pt.i;
-            let curtailed_power_w = m.curtailed_w(pt.piece, u, pt.i);
-            let unserved_power_w = if t.requested_power_w > 0.0 {
-                (t.requested_power_w - delivered).max(0.0)
+        for k in 0..nt {
+            let p = self.train_point(trains, ns, k);
+            if p.delivered_power_w >= 0.0 {
+                traction += p.delivered_power_w;
             } else {
-                0.0
-            };
-            if delivered >= 0.0 {
-                traction += delivered;
-            } else {
-                regen -= delivered;
+                regen -= p.delivered_power_w;
             }
-            curtailed += curtailed_power_w;
-            unserved += unserved_power_w;
-            let state = match pt.piece {
-                Piece::TrFull => TrainState::Motoring,
-                Piece::TrDerated => TrainState::Derated,
-                Piece::TrCutOff => TrainState::CutOff,
-                Piece::TrCurrentLimited => TrainState::CurrentLimited,
-                Piece::RgFull => TrainState::Regenerating,
-                Piece::RgCurtailed => TrainState::Curtailed,
-                Piece::RgZero => TrainState::FullyCurtailed,
-                _ => TrainState::Idle,
-            };
-            out_trains.push(TrainResult {
-                voltage_v: u,
-                current_a: pt.i,
-                requested_power_w: t.requested_power_w,
-                delivered_power_w: delivered,
-                curtailed_power_w,
-                unserved_power_w,
-                state,
-            });
+            curtailed += p.curtailed_power_w;
+            unserved += p.unserved_power_w;
         }
-
-        let nt = trains.len();
-        let mut converters = Vec::with_capacity(net.converters.len());
         let mut conv_loss = 0.0;
-        for (k, (c, m)) in net.converters.iter().zip(&self.convs).enumerate() {
-            let pt = e.pts[ns + nt + k];
-            let ci = e.cin[k];
-            let uo = v[c.output_pos_node] - v[c.output_neg_node];
-            let ui = v[c.input_pos_node] - v[c.input_neg_node];
-            let output_power_w = -uo * pt.i;
-            let input_power_w = m.input_power(pt.piece, uo).0;
-            let loss_w = input_power_w - output_power_w;
-            conv_loss += loss_w;
-            let state = match pt.piece {
-                Piece::CvFeedLimit | Piece::CvReturnLimit => ConverterState::AtLimit,
-                Piece::CvReturn => ConverterState::Inverting,
-                _ => ConverterState::Conducting,
-            };
-            converters.push(ConverterResult {
-                id: c.id.clone(),
-                input_voltage_v: ui,
-                input_current_a: ci.i,
-                input_power_w,
-                output_voltage_v: uo,
-                output_current_a: -pt.i,
-                output_power_w,
-                loss_w,
-                state,
-            });
+        for k in 0..nc {
+            conv_loss += self.conv_point(net, ns, nt, k).loss_w;
         }
 
         let supply_w = src + regen;
@@ -1111,40 +1346,84 @@ impl PowerFlowSolver {
                 relative_error,
             });
         }
-        Ok(PowerFlowSolution {
-            node_voltages_v: v.clone(),
-            branch_currents_a,
-            substations,
-            trains: out_trains,
-            converters,
-            converter_loss_w: conv_loss,
-            conductor_loss_w,
-            substation_internal_loss_w: internal,
-            inversion_loss_w: inv_loss,
-            returned_power_w: returned,
-            leakage_loss_w,
-            rectifier_source_power_w: src,
-            regen_delivered_w: regen,
-            traction_consumed_w: traction,
-            curtailed_power_w: curtailed,
-            unserved_power_w: unserved,
-            served_fraction,
-            voltage_collapse,
-            iterations,
-            total_iterations,
-            max_kcl_residual_a: e.max_f,
-            balance: PowerBalance {
-                supply_w,
-                demand_w,
-                residual_power_w,
-                relative_error,
-            },
-            linear_solver: if self.lin.use_dense {
-                LinearSolverKind::Dense
-            } else {
-                LinearSolverKind::Sparse
-            },
-        })
+
+        // Write the solution, reusing `out`'s vectors and strings.
+        out.node_voltages_v.clear();
+        out.node_voltages_v.extend_from_slice(v);
+        out.branch_currents_a.clear();
+        out.branch_currents_a.extend(
+            net.branches
+                .iter()
+                .zip(ctx.gb)
+                .map(|(b, &g)| (v[b.from] - v[b.to]) * g),
+        );
+        out.substations.truncate(ns);
+        for (k, s) in net.substations.iter().enumerate() {
+            let p = self.sub_point(net, k);
+            let mut id = out
+                .substations
+                .get_mut(k)
+                .map(|r| std::mem::take(&mut r.id))
+                .unwrap_or_default();
+            id.clone_from(&s.id);
+            let r = SubstationResult {
+                id,
+                voltage_v: p.voltage_v,
+                current_a: p.current_a,
+                power_w: p.voltage_v * p.current_a,
+                source_power_w: p.source_power_w,
+                internal_loss_w: p.internal_loss_w,
+                returned_power_w: p.returned_power_w,
+                inversion_loss_w: p.inversion_loss_w,
+                state: p.state,
+            };
+            match out.substations.get_mut(k) {
+                Some(slot) => *slot = r,
+                None => out.substations.push(r),
+            }
+        }
+        out.trains.clear();
+        out.trains
+            .extend((0..nt).map(|k| self.train_point(trains, ns, k)));
+        out.converters.truncate(nc);
+        for (k, c) in net.converters.iter().enumerate() {
+            let mut r = self.conv_point(net, ns, nt, k);
+            let mut id = out
+                .converters
+                .get_mut(k)
+                .map(|r| std::mem::take(&mut r.id))
+                .unwrap_or_default();
+            id.clone_from(&c.id);
+            r.id = id;
+            match out.converters.get_mut(k) {
+                Some(slot) => *slot = r,
+                None => out.converters.push(r),
+            }
+        }
+        out.converter_loss_w = conv_loss;
+        out.conductor_loss_w = conductor_loss_w;
+        out.substation_internal_loss_w = internal;
+        out.inversion_loss_w = inv_loss;
+        out.returned_power_w = returned;
+        out.leakage_loss_w = leakage_loss_w;
+        out.rectifier_source_power_w = src;
+        out.regen_delivered_w = regen;
+        out.traction_consumed_w = traction;
+        out.curtailed_power_w = curtailed;
+        out.unserved_power_w = unserved;
+        out.served_fraction = served_fraction;
+        out.voltage_collapse = voltage_collapse;
+        out.iterations = iterations;
+        out.total_iterations = total_iterations;
+        out.max_kcl_residual_a = e.max_f;
+        out.balance = PowerBalance {
+            supply_w,
+            demand_w,
+            residual_power_w,
+            relative_error,
+        };
+        out.linear_solver = self.lin.last_used;
+        Ok(())
     }
 }
 
@@ -1153,6 +1432,8 @@ struct Ctx<'a> {
     net: &'a Network,
     trains: &'a [TrainInjection],
     params: &'a SolverParameters,
+    /// Branch conductances `1 / R`.
+    gb: &'a [f64],
     v_ref: f64,
     u_cap: f64,
     /// Newton iterations of all attempts so far.
@@ -1173,6 +1454,7 @@ impl<'a> Ctx<'a> {
             tms,
             convs,
             params: self.params,
+            gb: self.gb,
             v_ref: self.v_ref,
             u_cap: self.u_cap,
         }
@@ -1244,4 +1526,46 @@ pub fn solve(
     warm_start: Option<&[f64]>,
 ) -> Result<PowerFlowSolution, PowerFlowError> {
     PowerFlowSolver::new(params.clone()).solve(net, trains, warm_start)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::powerflow::TrainElectricalLimits;
+
+    /// A structured step whose diagonal pivot vanishes is solved by the pivoted LU, from
+    /// the original right-hand side.
+    #[test]
+    fn small_pivot_falls_back_to_pivoted_lu() {
+        let mut net = Network::new(3, 0);
+        net.add_branch(1, 2, 1.0);
+        let limits = TrainElectricalLimits::constant_power();
+        let trains = [1, 2].map(|node| TrainInjection {
+            pos_node: node,
+            neg_node: 0,
+            requested_power_w: 1e6,
+            limits,
+        });
+        let params = SolverParameters {
+            leakage_conductance_s: 0.0,
+            ..Default::default()
+        };
+        let mut lin = Linear::default();
+        lin.prepare(&net, &trains, &params);
+        // J = [[1 - 1, -1], [-1, 1 - 1]]: regular, but needs a row exchange.
+        lin.set_device(0, -1.0);
+        lin.set_device(1, -1.0);
+        let mut b = vec![0.0, 1.0, 2.0];
+        lin.solve(&mut b).unwrap();
+        assert_eq!(b, [0.0, -2.0, -1.0]);
+        assert_eq!(lin.last_used, LinearSolverKind::Dense);
+        assert_eq!(lin.fallbacks, 1);
+        // The next regular step is structured again.
+        lin.set_device(0, 1.0);
+        lin.set_device(1, 1.0);
+        let mut b = vec![0.0, 1.0, 2.0];
+        lin.solve(&mut b).unwrap();
+        assert_eq!(lin.last_used, LinearSolverKind::Structured);
+        assert!((b[1] - 4.0 / 3.0).abs() < 1e-14 && (b[2] - 5.0 / 3.0).abs() < 1e-14);
+    }
 }

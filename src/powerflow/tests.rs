@@ -36,7 +36,12 @@ fn params(kind: LinearSolverKind) -> SolverParameters {
     }
 }
 
-const BOTH: [LinearSolverKind; 2] = [LinearSolverKind::Dense, LinearSolverKind::Sparse];
+/// Every linear solver: the dense reference, faer's sparse LU and the structured LU.
+const BOTH: [LinearSolverKind; 3] = [
+    LinearSolverKind::Dense,
+    LinearSolverKind::Sparse,
+    LinearSolverKind::Structured,
+];
 
 /// Single track from substation A (0 km) to B (`L_KM`), trains at positions `xs` (km,
 /// strictly inside, increasing). Loop resistance only: node 0 is the return
@@ -711,32 +716,81 @@ fn random_case_with(
     (net, trains)
 }
 
+/// Solves `net` with the dense reference and every other linear solver; checks every
+/// solution and that they agree (voltages to 1e-6 relative without collapse, served
+/// fraction to 1e-3 with), and that a warm start from the solution is accepted at once.
+fn all_solvers_agree(
+    net: &Network,
+    trains: &[TrainInjection],
+) -> Result<PowerFlowSolution, TestCaseError> {
+    let pd = params(LinearSolverKind::Dense);
+    let sd = solve(net, trains, &pd, None).unwrap();
+    check_solution(net, trains, &sd, &pd);
+    for kind in [LinearSolverKind::Sparse, LinearSolverKind::Structured] {
+        let ps = params(kind);
+        let ss = solve(net, trains, &ps, None).unwrap();
+        check_solution(net, trains, &ss, &ps);
+        prop_assert_eq!(sd.voltage_collapse, ss.voltage_collapse, "{:?}", kind);
+        prop_assert!((sd.served_fraction - ss.served_fraction).abs() <= 1e-3);
+        if !sd.voltage_collapse {
+            for (a, b) in sd.node_voltages_v.iter().zip(&ss.node_voltages_v) {
+                prop_assert!(
+                    (a - b).abs() <= 1e-6 * a.abs().max(1.0),
+                    "{:?}: {} vs {}",
+                    kind,
+                    a,
+                    b
+                );
+            }
+        }
+        // A warm start from the solution is accepted at once, at the same point.
+        let sw = PowerFlowSolver::new(ps.clone())
+            .solve(net, trains, Some(&ss.node_voltages_v))
+            .unwrap();
+        prop_assert!(sw.iterations <= 3);
+        for (a, b) in sw.node_voltages_v.iter().zip(&ss.node_voltages_v) {
+            prop_assert!(
+                (a - b).abs() <= 1e-6 * a.abs().max(1.0),
+                "{:?} warm {} vs {} ({:?} {:?})",
+                kind,
+                a,
+                b,
+                sw.voltage_collapse,
+                ss.voltage_collapse
+            );
+        }
+    }
+    Ok(sd)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
     /// Every accepted solution satisfies KCL (< 1e-6 A at every node) and the power
-    /// balance, and the sparse path agrees with the dense reference.
+    /// balance, and the sparse and structured paths agree with the dense reference.
     #[test]
     fn random_networks_kcl_and_sparse_matches_dense(seed in any::<u64>()) {
         let (net, trains) = random_case(seed);
-        let pd = params(LinearSolverKind::Dense);
-        let ps = params(LinearSolverKind::Sparse);
-        let sd = solve(&net, &trains, &pd, None).unwrap();
-        let ss = solve(&net, &trains, &ps, None).unwrap();
-        check_solution(&net, &trains, &sd, &pd);
-        check_solution(&net, &trains, &ss, &ps);
-        prop_assert_eq!(sd.voltage_collapse, ss.voltage_collapse);
-        if !sd.voltage_collapse {
-            for (a, b) in sd.node_voltages_v.iter().zip(&ss.node_voltages_v) {
-                prop_assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{} vs {}", a, b);
+        all_solvers_agree(&net, &trains)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Regeneration-heavy random networks (four in five trains braking, MVDC grids in
+    /// a third of the cases): blocked diodes, curtailment, inverters and converters at
+    /// their limits; every solver agrees with the dense reference.
+    #[test]
+    fn regen_heavy_random_networks_match_dense(seed in any::<u64>()) {
+        let (net, mut trains) = random_case_with(seed, 12, 1.0, 0.0);
+        let mut g = Rng(seed ^ 0x9E37_79B9_7F4A_7C15);
+        for t in &mut trains {
+            if g.unit() < 0.8 {
+                t.requested_power_w = -t.requested_power_w.abs();
             }
         }
-        // A warm start from the solution is accepted at once, at the same point.
-        let sw = PowerFlowSolver::new(ps.clone()).solve(&net, &trains, Some(&ss.node_voltages_v)).unwrap();
-        prop_assert!(sw.iterations <= 3);
-        for (a, b) in sw.node_voltages_v.iter().zip(&ss.node_voltages_v) {
-            prop_assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "warm {} vs {} ({:?} {:?})", a, b, sw.voltage_collapse, ss.voltage_collapse);
-        }
+        all_solvers_agree(&net, &trains)?;
     }
 }
 
@@ -745,17 +799,19 @@ proptest! {
 
     /// Heavy load (up to 20 trains at 1.5 times the power, a third of them pure
     /// constant-power): every case gives an accepted solution (possibly a collapse with
-    /// a served fraction) that satisfies KCL and the balance on both linear paths.
+    /// a served fraction) that satisfies KCL and the balance on every linear path.
     #[test]
     fn heavy_random_networks_always_answer(seed in any::<u64>()) {
         let (net, trains) = random_case_with(seed, 20, 1.5, 0.33);
         let pd = params(LinearSolverKind::Dense);
-        let ps = params(LinearSolverKind::Sparse);
         let sd = solve(&net, &trains, &pd, None).unwrap();
-        let ss = solve(&net, &trains, &ps, None).unwrap();
         check_solution(&net, &trains, &sd, &pd);
-        check_solution(&net, &trains, &ss, &ps);
-        prop_assert!((sd.served_fraction - ss.served_fraction).abs() <= 1e-3);
+        for kind in [LinearSolverKind::Sparse, LinearSolverKind::Structured] {
+            let ps = params(kind);
+            let ss = solve(&net, &trains, &ps, None).unwrap();
+            check_solution(&net, &trains, &ss, &ps);
+            prop_assert!((sd.served_fraction - ss.served_fraction).abs() <= 1e-3);
+        }
         if sd.voltage_collapse {
             prop_assert!(sd.served_fraction < 1.0 && sd.unserved_power_w > 0.0);
         }
@@ -767,7 +823,13 @@ proptest! {
 /// dense solves.
 #[test]
 fn reused_solver_matches_fresh_dense_solves() {
-    let mut solver = PowerFlowSolver::new(params(LinearSolverKind::Sparse));
+    for kind in [LinearSolverKind::Sparse, LinearSolverKind::Structured] {
+        reused_solver_matches_fresh_dense_solves_with(kind);
+    }
+}
+
+fn reused_solver_matches_fresh_dense_solves_with(kind: LinearSolverKind) {
+    let mut solver = PowerFlowSolver::new(params(kind));
     let pd = params(LinearSolverKind::Dense);
     let mut warm: Option<Vec<f64>> = None;
     for step in 0..12 {
@@ -995,4 +1057,116 @@ fn converter_power_limit() {
         assert!(rel(sol.curtailed_power_w, 1.5e6 - 1e6 - RL * i * i) < 1e-6);
         assert!(sol.balance.relative_error < 1e-6);
     }
+}
+
+// --- Structured linear solver on railway networks, allocation-free API -------------
+
+/// Double-track line like the benchmark: substations every 2.5 km (busbar 2s, rail
+/// 2s + 1, node 1 the reference), both tracks' contact lines meeting at the busbars and
+/// the rails bonded there; train k on track k % 2 at `xs[k]` km with its own contact and
+/// rail node.
+fn double_track(length_km: f64, xs: &[f64], powers: &[f64]) -> (Network, Vec<TrainInjection>) {
+    let ns = (length_km / 2.5).round() as usize + 1;
+    let spacing = length_km / (ns - 1) as f64;
+    let mut net = Network::new(2 * ns + 2 * xs.len(), 1);
+    for s in 0..ns {
+        net.add_substation(format!("SS{s}"), 2 * s, 2 * s + 1, diode());
+    }
+    for track in 0..2 {
+        let mut along: Vec<(f64, usize, usize)> = (0..ns)
+            .map(|s| (s as f64 * spacing, 2 * s, 2 * s + 1))
+            .collect();
+        for (k, &x) in xs.iter().enumerate() {
+            if k % 2 == track {
+                along.push((x, 2 * ns + 2 * k, 2 * ns + 2 * k + 1));
+            }
+        }
+        along.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for w in along.windows(2) {
+            let dx = (w[1].0 - w[0].0).max(1e-3);
+            net.add_branch(w[0].1, w[1].1, 0.1 * dx);
+            net.add_branch(w[0].2, w[1].2, 0.015 * dx);
+        }
+    }
+    let trains = xs
+        .iter()
+        .zip(powers)
+        .enumerate()
+        .map(|(k, (_, &p))| train(2 * ns + 2 * k, 2 * ns + 2 * k + 1, p, nominal()))
+        .collect();
+    (net, trains)
+}
+
+/// A simulated sequence on a double-track line: the structured solver, reused through
+/// `solve_into` with two alternating solutions, agrees with fresh dense solves at every
+/// step, never falls back to the pivoted LU, and re-analyses only changed patterns.
+#[test]
+fn structured_solve_into_sequence_matches_dense() {
+    let mut solver = PowerFlowSolver::new(SolverParameters::default());
+    let pd = params(LinearSolverKind::Dense);
+    let (mut prev, mut next) = (PowerFlowSolution::default(), PowerFlowSolution::default());
+    let mut g = Rng(7);
+    let n = 16;
+    let x0: Vec<f64> = (0..n).map(|_| g.range(0.0, 10.0)).collect();
+    let v: Vec<f64> = (0..n).map(|_| g.range(0.01, 0.03)).collect();
+    let mut patterns = std::collections::HashSet::new();
+    for step in 0..40 {
+        let t = step as f64;
+        let xs: Vec<f64> = (0..n)
+            .map(|k| {
+                let d = if k % 2 == 0 { v[k] * t } else { -v[k] * t };
+                (x0[k] + d).rem_euclid(10.0)
+            })
+            .collect();
+        let powers: Vec<f64> = (0..n)
+            .map(|k| 0.5e6 + 3.5e6 * (0.05 * t + k as f64).sin())
+            .collect();
+        let (net, trains) = double_track(10.0, &xs, &powers);
+        let pattern: Vec<(usize, usize)> = net.branches.iter().map(|b| (b.from, b.to)).collect();
+        let new_pattern = patterns.insert(pattern.clone());
+        let warm = (step > 0).then_some(prev.node_voltages_v.as_slice());
+        let before = solver.structured_analyses();
+        solver.solve_into(&net, &trains, warm, &mut next).unwrap();
+        let analysed = solver.structured_analyses() - before;
+        assert!(analysed <= 1 && (analysed == 1 || !new_pattern || step == 0));
+        assert_eq!(next.linear_solver, LinearSolverKind::Structured);
+        check_solution(&net, &trains, &next, solver.params());
+        let d = solve(&net, &trains, &pd, None).unwrap();
+        for (a, b) in next.node_voltages_v.iter().zip(&d.node_voltages_v) {
+            assert!(
+                (a - b).abs() <= 1e-6 * a.abs().max(1.0),
+                "step {step}: {a} vs {b}"
+            );
+        }
+        assert_eq!(next.substations.len(), d.substations.len());
+        for (a, b) in next.substations.iter().zip(&d.substations) {
+            assert_eq!(a.id, b.id);
+            assert_eq!(a.state, b.state);
+        }
+        std::mem::swap(&mut prev, &mut next);
+    }
+    assert_eq!(solver.linear_fallbacks(), 0);
+}
+
+/// `solve_into` leaves its output untouched on error and gives the same solution as
+/// `solve` otherwise, whatever the output held before.
+#[test]
+fn solve_into_reuses_or_keeps_output() {
+    let (net, nodes) = line(reversible(2e6), &[1.0, 2.5]);
+    let trains = [
+        train(nodes[0], 0, 3e6, nominal()),
+        train(nodes[1], 0, -2e6, nominal()),
+    ];
+    let mut solver = PowerFlowSolver::new(SolverParameters::default());
+    let fresh = solver.solve(&net, &trains, None).unwrap();
+    // An output filled by a larger, different network.
+    let (big, bn) = mvdc_sections(3, 2e6);
+    let big_trains: Vec<_> = bn.iter().map(|&n| train(n, 0, 1e6, nominal())).collect();
+    let mut out = solver.solve(&big, &big_trains, None).unwrap();
+    solver.solve_into(&net, &trains, None, &mut out).unwrap();
+    assert_eq!(out, fresh);
+    let kept = out.clone();
+    let bad = [train(99, 0, 1e6, nominal())];
+    assert!(solver.solve_into(&net, &bad, None, &mut out).is_err());
+    assert_eq!(out, kept);
 }

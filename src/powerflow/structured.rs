@@ -1,0 +1,1463 @@
+//! Structure-exploiting sparse LU for the Newton step (the default linear solver).
+//!
+//! A railway network is a few long chains (contact line and rail of each track) joined
+//! at junctions (substation busbars, bonded rails, paralleling posts, MVDC nodes);
+//! trains couple a contact node with a rail node, so between two junctions the two
+//! chains of a track form a *ladder*: pairs (contact, rail) joined by a train, each pair
+//! linked to the next by a contact and a rail conductor. The matrix is eliminated in an
+//! order computed in O(nodes) per pattern, without a general ordering library:
+//!
+//! - a node is *interior* when exactly two conductors meet there and no substation or
+//!   converter is connected (a contact or rail node at a train); every other node is a
+//!   *junction* (the reference node is a junction whose entries are dropped);
+//! - junctions are visited breadth first. Before a junction is eliminated, everything
+//!   interior next to it is: a ladder (recognised by walking both chains from the
+//!   junction) by a 2x2-block sweep whose state stays in registers, which leaves a 4x4
+//!   Schur complement on the ladder's four end junctions; any other group of interior
+//!   nodes node by node, breadth first. The far junctions join the queue;
+//! - node-by-node pivots (junctions, irregular groups) work on a small dense *front*
+//!   of at most [`CAP`] slots with the fill tracked exactly by bitmasks, so a pivot
+//!   touches only its fill neighbours. Along a line the front holds the junctions of
+//!   the two substations at either end of a section, whatever the train positions, so
+//!   a factorisation costs O(nodes). A wider front makes the analysis fail and the
+//!   caller falls back to the general pivoted LU.
+//!
+//! The analysis is redone only when the element terminals change (trains passing each
+//! other or a substation) and costs a few linear passes. The numeric phase assembles
+//! each element when its first terminal is eliminated and performs the forward
+//! substitution on the fly, so the factor's lower part is never stored.
+//!
+//! Pivoting: the Jacobian is structurally symmetric but may be numerically
+//! non-symmetric (converter couplings, at junctions only) and indefinite
+//! (constant-power traction, slope `-P/V^2`). Pivots are taken on the diagonal in the
+//! analysed order; a pivot smaller than [`PIVOT_THRESHOLD`] times the largest entry of
+//! its row or column (or zero, or not finite) aborts the factorisation and the caller
+//! solves the step with the partially pivoted LU instead (see `solver.rs`).
+
+/// Usable front slots (bits of a `u64` mask; slot [`TRASH`] absorbs reference entries).
+pub(crate) const CAP: usize = 63;
+/// Slot taking the entries of the reference node (written, never read).
+const TRASH: u8 = 63;
+/// Row stride of the dense front.
+const STRIDE: usize = 64;
+/// Threshold pivoting: the diagonal pivot must be at least this fraction of the largest
+/// off-diagonal entry of its row and column.
+pub(crate) const PIVOT_THRESHOLD: f64 = 1e-2;
+/// Marks a ladder in the item list.
+const LADDER: u32 = 1 << 31;
+/// No node / element.
+const NONE: u32 = u32::MAX;
+
+/// Element terminals of one linear system, in the solver's element order. Element `e`
+/// of `two` stamps `g[e]` on (a,a) and (b,b) and `-g[e]` on (a,b) and (b,a); coupling `c`
+/// (rows `ip`, `in`, columns `op`, `on`) stamps `g[two.len() + c]` with signs
+/// (+, -, -, +) on (ip,op), (ip,on), (in,op), (in,on).
+#[derive(Debug, Default, Clone, PartialEq)]
+pub(crate) struct Topology {
+    pub node_count: usize,
+    pub reference: usize,
+    pub two: Vec<[u32; 2]>,
+    pub coupling: Vec<[u32; 4]>,
+    /// `two[..branches]` are conductors (they define the chains).
+    pub branches: usize,
+    /// `two[free.0..free.1]` are devices that may sit inside a chain (trains); the
+    /// terminals of every other non-branch element are junctions.
+    pub free: (usize, usize),
+}
+
+impl Topology {
+    pub fn clear(&mut self) {
+        self.two.clear();
+        self.coupling.clear();
+    }
+}
+
+/// Why the structured factorisation did not produce a solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum NeedPivoting {
+    /// The analysed front is wider than [`CAP`].
+    TooWide,
+    /// A pivot failed the threshold test (or is zero / not finite).
+    SmallPivot,
+}
+
+/// Assembly of a two-terminal element into the front.
+#[derive(Debug, Clone, Copy)]
+struct Asm2 {
+    g: u32,
+    sa: u8,
+    sb: u8,
+}
+
+/// Assembly of a coupling into the front: slots of ip, in, op, on.
+#[derive(Debug, Clone, Copy)]
+struct AsmC {
+    g: u32,
+    s: [u8; 4],
+}
+
+/// A ladder: pairs `pairs[p0..p0 + n]` between the end junctions `ends` = (contact
+/// side A, rail side A, contact side B, rail side B).
+#[derive(Debug, Clone, Copy)]
+struct Ladder {
+    p0: u32,
+    n: u32,
+    ends: [u32; 4],
+    /// Front slots of `ends` at the ladder's step.
+    slots: [u8; 4],
+    /// Conductors from the last pair to B (contact, rail).
+    close: [u32; 2],
+}
+
+/// One pair of a ladder: nodes (contact-side, rail-side), the conductors from the
+/// previous pair (or from A) and the train between them.
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    nodes: [u32; 2],
+    gc: u32,
+    gr: u32,
+    t: u32,
+}
+
+/// Back-substitution data of a ladder pair: `z_k = v - W z_A + H z_{k+1}`.
+#[derive(Debug, Clone, Copy, Default)]
+struct PairFactor {
+    v: [f64; 2],
+    w: [f64; 4],
+    h: [f64; 4],
+}
+
+/// Structured sparse LU: cached analysis and numeric workspaces.
+#[derive(Debug, Default)]
+pub(crate) struct StructuredLu {
+    /// Topology of the cached analysis.
+    key: Topology,
+    analysed: bool,
+    too_wide: bool,
+    // --- analysis scratch, per node ---
+    ptr: Vec<u32>,
+    adj: Vec<u32>,
+    /// Conductors at the node (saturating), the first two of them.
+    bdeg: Vec<u8>,
+    be: Vec<[u32; 2]>,
+    /// Trains at the node (saturating), the first of them.
+    tdeg: Vec<u8>,
+    te: Vec<u32>,
+    junction: Vec<bool>,
+    visited: Vec<bool>,
+    jqueue: Vec<u32>,
+    /// Item of each node.
+    pos: Vec<u32>,
+    slot_of: Vec<u8>,
+    bucket: Vec<u32>,
+    bstart: Vec<u32>,
+    cpl_steps: Vec<(u32, u32)>,
+    // --- analysis result ---
+    /// Elimination items in order: a scalar step index, or `LADDER | ladder index`.
+    items: Vec<u32>,
+    /// Scalar step k eliminates node `var[k]` in front slot `piv[k]`.
+    var: Vec<u32>,
+    piv: Vec<u8>,
+    /// Fill neighbours of step k: `nbr_slot/nbr_var[nbr_off[k]..nbr_off[k + 1]]`.
+    nbr_off: Vec<u32>,
+    nbr_slot: Vec<u8>,
+    nbr_var: Vec<u32>,
+    /// Elements assembled at step k.
+    asm_off: Vec<u32>,
+    asm: Vec<Asm2>,
+    cpl_off: Vec<u32>,
+    cpl: Vec<AsmC>,
+    ladders: Vec<Ladder>,
+    pairs: Vec<Pair>,
+    // --- numeric ---
+    front: Vec<f64>,
+    /// Upper factor of the scalar steps (pivot row over its fill neighbours), laid out
+    /// like `nbr_*`.
+    upper: Vec<f64>,
+    inv_piv: Vec<f64>,
+    pair_factors: Vec<PairFactor>,
+    /// Statistics: analyses performed (not cached).
+    pub analyses: u64,
+}
+
+impl StructuredLu {
+    /// Analyses `topo` unless it equals the cached topology. Fails when the front would
+    /// exceed [`CAP`] slots.
+    pub fn analyse(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
+        if !(self.analysed && self.key == *topo) {
+            self.key.clone_from(topo);
+            self.analysed = true;
+            self.analyses += 1;
+            let key = std::mem::take(&mut self.key);
+            self.too_wide = self.analyse_uncached(&key).is_err();
+            self.key = key;
+        }
+        if self.too_wide {
+            Err(NeedPivoting::TooWide)
+        } else {
+            Ok(())
+        }
+    }
+
+    fn analyse_uncached(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
+        self.node_info(topo);
+        self.order(topo);
+        self.front_simulation(topo)?;
+        let nf = self.nbr_slot.len();
+        self.upper.resize(nf, 0.0);
+        self.inv_piv.resize(self.var.len(), 0.0);
+        self.pair_factors
+            .resize(self.pairs.len(), PairFactor::default());
+        // The front is all zeros between factorisations (each pivot clears its row and
+        // column, a failed factorisation clears everything).
+        self.front.resize(STRIDE * STRIDE, 0.0);
+        Ok(())
+    }
+
+    /// Adjacency (CSR, duplicates allowed), conductor and train incidences, junctions.
+    fn node_info(&mut self, topo: &Topology) {
+        let n = topo.node_count;
+        let r = topo.reference;
+        let valid = |x: u32| x as usize != r;
+        self.ptr.clear();
+        self.ptr.resize(n + 1, 0);
+        self.bdeg.clear();
+        self.bdeg.resize(n, 0);
+        self.be.clear();
+        self.be.resize(n, [NONE; 2]);
+        self.tdeg.clear();
+        self.tdeg.resize(n, 0);
+        self.te.clear();
+        self.te.resize(n, NONE);
+        self.junction.clear();
+        self.junction.resize(n, false);
+        let ptr = &mut self.ptr;
+        let mut count = |a: u32, b: u32| {
+            if a != b && valid(a) && valid(b) {
+                ptr[a as usize + 1] += 1;
+                ptr[b as usize + 1] += 1;
+            }
+        };
+        for &[a, b] in &topo.two {
+            count(a, b);
+        }
+        for &[ip, in_, op, on] in &topo.coupling {
+            count(ip, op);
+            count(ip, on);
+            count(in_, op);
+            count(in_, on);
+        }
+        for (e, &[a, b]) in topo.two[..topo.branches].iter().enumerate() {
+            if a != b {
+                for x in [a as usize, b as usize] {
+                    let d = self.bdeg[x];
+                    if d < 2 {
+                        self.be[x][d as usize] = e as u32;
+                    }
+                    self.bdeg[x] = d.saturating_add(1);
+                }
+            }
+        }
+        for (e, &[a, b]) in topo.two.iter().enumerate().skip(topo.branches) {
+            if (topo.free.0..topo.free.1).contains(&e) {
+                if a != b {
+                    for x in [a as usize, b as usize] {
+                        if self.tdeg[x] == 0 {
+                            self.te[x] = e as u32;
+                        }
+                        self.tdeg[x] = self.tdeg[x].saturating_add(1);
+                    }
+                }
+            } else {
+                self.junction[a as usize] = true;
+                self.junction[b as usize] = true;
+            }
+        }
+        for &[ip, in_, op, on] in &topo.coupling {
+            for x in [ip, in_, op, on] {
+                self.junction[x as usize] = true;
+            }
+        }
+        for i in 0..n {
+            ptr[i + 1] += ptr[i];
+            if self.bdeg[i] != 2 || i == r {
+                self.junction[i] = true;
+            }
+        }
+        let total = ptr[n] as usize;
+        self.adj.clear();
+        self.adj.resize(total, 0);
+        // Fill (ptr[i] is advanced to the end of row i, then restored).
+        let adj = &mut self.adj;
+        let mut push = |a: u32, b: u32| {
+            if a != b && valid(a) && valid(b) {
+                let pa = &mut ptr[a as usize];
+                adj[*pa as usize] = b;
+                *pa += 1;
+                let pb = &mut ptr[b as usize];
+                adj[*pb as usize] = a;
+                *pb += 1;
+            }
+        };
+        for &[a, b] in &topo.two {
+            push(a, b);
+        }
+        for &[ip, in_, op, on] in &topo.coupling {
+            push(ip, op);
+            push(ip, on);
+            push(in_, op);
+            push(in_, on);
+        }
+        for i in (1..=n).rev() {
+            ptr[i] = ptr[i - 1];
+        }
+        ptr[0] = 0;
+    }
+
+    /// Elimination order (see the module documentation): `items`, `var`, `ladders`,
+    /// `pairs`, and `pos` of every node.
+    fn order(&mut self, topo: &Topology) {
+        let n = topo.node_count;
+        let r = topo.reference;
+        self.visited.clear();
+        self.visited.resize(n, false);
+        self.items.clear();
+        self.var.clear();
+        self.ladders.clear();
+        self.pairs.clear();
+        self.jqueue.clear();
+        self.pos.clear();
+        self.pos.resize(n, u32::MAX);
+        if r < n {
+            self.visited[r] = true;
+        }
+        for s in 0..n {
+            if self.junction[s] && !self.visited[s] {
+                self.visited[s] = true;
+                self.jqueue.push(s as u32);
+                let mut head = self.jqueue.len() - 1;
+                while head < self.jqueue.len() {
+                    let j = self.jqueue[head] as usize;
+                    head += 1;
+                    for t in self.ptr[j]..self.ptr[j + 1] {
+                        let w = self.adj[t as usize] as usize;
+                        if self.visited[w] {
+                            continue;
+                        }
+                        if self.junction[w] {
+                            self.visited[w] = true;
+                            self.jqueue.push(w as u32);
+                        } else if !self.ladder_from(topo, j, w) {
+                            self.visited[w] = true;
+                            self.group_from(w);
+                        }
+                    }
+                    self.scalar(j);
+                }
+            }
+        }
+        for s in 0..n {
+            if !self.visited[s] {
+                self.visited[s] = true;
+                self.group_from(s);
+            }
+        }
+    }
+
+    /// Appends a scalar elimination step of node `v`.
+    fn scalar(&mut self, v: usize) {
+        self.pos[v] = self.items.len() as u32;
+        self.items.push(self.var.len() as u32);
+        self.var.push(v as u32);
+    }
+
+    /// Eliminates the group of interior nodes containing `w` (already marked visited)
+    /// node by node, breadth first from `w`; junctions met on the way join the
+    /// junction queue.
+    fn group_from(&mut self, w: usize) {
+        let mut idx = self.var.len();
+        self.scalar(w);
+        while idx < self.var.len() {
+            let u = self.var[idx] as usize;
+            idx += 1;
+            for t in self.ptr[u]..self.ptr[u + 1] {
+                let x = self.adj[t as usize] as usize;
+                if self.visited[x] {
+                    continue;
+                }
+                self.visited[x] = true;
+                if self.junction[x] {
+                    self.jqueue.push(x as u32);
+                } else {
+                    self.scalar(x);
+                }
+            }
+        }
+    }
+
+    /// Recognises the ladder entered from junction `j` at interior node `w` and appends
+    /// it as one item; false (nothing changed) when the group of `w` is not a ladder.
+    fn ladder_from(&mut self, topo: &Topology, j: usize, w: usize) -> bool {
+        let other = |e: u32, x: u32| {
+            let [a, b] = topo.two[e as usize];
+            if a == x { b } else { a }
+        };
+        let boundary = |this: &Self, x: u32| this.junction[x as usize];
+        // A rung: interior x with one train to an interior, unvisited partner.
+        let partner = |this: &Self, x: u32| -> Option<u32> {
+            if this.tdeg[x as usize] != 1 {
+                return None;
+            }
+            let y = other(this.te[x as usize], x);
+            let ok = !this.junction[y as usize]
+                && !this.visited[y as usize]
+                && this.tdeg[y as usize] == 1;
+            ok.then_some(y)
+        };
+        let (w32, j32) = (w as u32, j as u32);
+        let Some(y) = partner(self, w32) else {
+            return false;
+        };
+        // Conductor entering the contact-side chain from j, the rail-side one from a
+        // junction next to the partner.
+        let [b0, b1] = self.be[w];
+        let ex = match (other(b0, w32) == j32, other(b1, w32) == j32) {
+            (true, false) => b0,
+            (false, true) => b1,
+            _ => return false,
+        };
+        let [c0, c1] = self.be[y as usize];
+        let ey = if boundary(self, other(c0, y)) {
+            c0
+        } else if boundary(self, other(c1, y)) {
+            c1
+        } else {
+            return false;
+        };
+        let p0 = self.pairs.len();
+        let a_ends = [j32, other(ey, y)];
+        let (mut x, mut y, mut ex, mut ey) = (w32, y, ex, ey);
+        loop {
+            self.pairs.push(Pair {
+                nodes: [x, y],
+                gc: ex,
+                gr: ey,
+                t: self.te[x as usize],
+            });
+            if self.pairs.len() - p0 > topo.node_count {
+                break;
+            }
+            let next = |e: u32, be: &[u32; 2]| if be[0] == e { be[1] } else { be[0] };
+            let (nex, ney) = (
+                next(ex, &self.be[x as usize]),
+                next(ey, &self.be[y as usize]),
+            );
+            let (nx, ny) = (other(nex, x), other(ney, y));
+            match (boundary(self, nx), boundary(self, ny)) {
+                (true, true) => {
+                    let l = self.ladders.len() as u32;
+                    self.ladders.push(Ladder {
+                        p0: p0 as u32,
+                        n: (self.pairs.len() - p0) as u32,
+                        ends: [a_ends[0], a_ends[1], nx, ny],
+                        slots: [TRASH; 4],
+                        close: [nex, ney],
+                    });
+                    let item = self.items.len() as u32;
+                    self.items.push(LADDER | l);
+                    for p in &self.pairs[p0..] {
+                        for v in p.nodes {
+                            self.visited[v as usize] = true;
+                            self.pos[v as usize] = item;
+                        }
+                    }
+                    for e in [a_ends[1], nx, ny] {
+                        if !self.visited[e as usize] {
+                            self.visited[e as usize] = true;
+                            self.jqueue.push(e);
+                        }
+                    }
+                    return true;
+                }
+                (false, false) => {
+                    if self.visited[nx as usize]
+                        || self.pairs[p0..].iter().any(|p| p.nodes.contains(&nx))
+                        || partner(self, nx) != Some(ny)
+                    {
+                        break;
+                    }
+                    (x, y, ex, ey) = (nx, ny, nex, ney);
+                }
+                _ => break,
+            }
+        }
+        self.pairs.truncate(p0);
+        false
+    }
+
+    /// Buckets the elements by the item of their first eliminated terminal and
+    /// simulates the front: slots, exact fill by bitmasks, assembly lists.
+    fn front_simulation(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
+        let r = topo.reference;
+        let valid = |x: u32| x as usize != r;
+        let mi = self.items.len();
+        let pos = &self.pos;
+        let item_of = |ts: &[u32]| -> u32 {
+            ts.iter()
+                .filter(|&&x| valid(x))
+                .map(|&x| pos[x as usize])
+                .min()
+                .unwrap_or(u32::MAX)
+        };
+        // Counting sort: bucket i is `bucket[bstart[i]..bstart[i + 1]]`.
+        let bstart = &mut self.bstart;
+        bstart.clear();
+        bstart.resize(mi + 2, 0);
+        for &[a, b] in &topo.two {
+            if a != b {
+                let i = item_of(&[a, b]);
+                if i != u32::MAX {
+                    bstart[i as usize + 2] += 1;
+                }
+            }
+        }
+        for i in 0..mi {
+            bstart[i + 2] += bstart[i + 1];
+        }
+        self.bucket.clear();
+        self.bucket.resize(bstart[mi + 1] as usize, 0);
+        for (e, &[a, b]) in topo.two.iter().enumerate() {
+            if a != b {
+                let i = item_of(&[a, b]);
+                if i != u32::MAX {
+                    let at = &mut bstart[i as usize + 1];
+                    self.bucket[*at as usize] = e as u32;
+                    *at += 1;
+                }
+            }
+        }
+        bstart.truncate(mi + 1);
+        // Couplings are few: sort them by item.
+        let mut cpl_steps = std::mem::take(&mut self.cpl_steps);
+        cpl_steps.clear();
+        cpl_steps.extend(
+            topo.coupling
+                .iter()
+                .enumerate()
+                .map(|(c, ts)| (item_of(ts), c as u32))
+                .filter(|&(i, _)| i != u32::MAX),
+        );
+        cpl_steps.sort_unstable();
+
+        self.slot_of.clear();
+        self.slot_of.resize(topo.node_count, u8::MAX);
+        self.piv.clear();
+        self.nbr_off.clear();
+        self.nbr_slot.clear();
+        self.nbr_var.clear();
+        self.asm_off.clear();
+        self.asm.clear();
+        self.cpl_off.clear();
+        self.cpl.clear();
+        let mut front = Front {
+            mask: [0; CAP],
+            var_of_slot: [0; CAP],
+            free: (1u64 << CAP) - 1,
+        };
+        let slot_of = &mut self.slot_of;
+        let mut next_cpl = 0;
+        let mut result = Ok(());
+        'items: for i in 0..mi {
+            let item = self.items[i];
+            if item & LADDER != 0 {
+                let l = &mut self.ladders[(item & !LADDER) as usize];
+                for (k, &x) in l.ends.iter().enumerate() {
+                    let Some(s) = front.slot(x, r, slot_of) else {
+                        result = Err(NeedPivoting::TooWide);
+                        break 'items;
+                    };
+                    l.slots[k] = s;
+                }
+                for a in 0..4 {
+                    for b in a + 1..4 {
+                        front.connect(l.slots[a], l.slots[b]);
+                    }
+                }
+                continue;
+            }
+            let k = item as usize;
+            self.asm_off.push(self.asm.len() as u32);
+            self.cpl_off.push(self.cpl.len() as u32);
+            for idx in self.bstart[i]..self.bstart[i + 1] {
+                let e = self.bucket[idx as usize];
+                let [a, b] = topo.two[e as usize];
+                let (Some(sa), Some(sb)) = (front.slot(a, r, slot_of), front.slot(b, r, slot_of))
+                else {
+                    result = Err(NeedPivoting::TooWide);
+                    break 'items;
+                };
+                front.connect(sa, sb);
+                self.asm.push(Asm2 { g: e, sa, sb });
+            }
+            while next_cpl < cpl_steps.len() && cpl_steps[next_cpl].0 as usize == i {
+                let c = cpl_steps[next_cpl].1 as usize;
+                next_cpl += 1;
+                let mut s = [TRASH; 4];
+                for (q, &x) in topo.coupling[c].iter().enumerate() {
+                    let Some(sx) = front.slot(x, r, slot_of) else {
+                        result = Err(NeedPivoting::TooWide);
+                        break 'items;
+                    };
+                    s[q] = sx;
+                }
+                for (a, b) in [(s[0], s[2]), (s[0], s[3]), (s[1], s[2]), (s[1], s[3])] {
+                    front.connect(a, b);
+                }
+                self.cpl.push(AsmC {
+                    g: (topo.two.len() + c) as u32,
+                    s,
+                });
+            }
+            let v = self.var[k];
+            let Some(p) = front.slot(v, r, slot_of) else {
+                result = Err(NeedPivoting::TooWide);
+                break 'items;
+            };
+            self.piv.push(p);
+            self.nbr_off.push(self.nbr_slot.len() as u32);
+            let nb = front.mask[p as usize] & !(1u64 << p);
+            let mut bits = nb;
+            while bits != 0 {
+                let s = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                self.nbr_slot.push(s as u8);
+                self.nbr_var.push(front.var_of_slot[s]);
+                front.mask[s] = (front.mask[s] | nb) & !(1u64 << s) & !(1u64 << p);
+            }
+            front.mask[p as usize] = 0;
+            front.free |= 1u64 << p;
+            slot_of[v as usize] = u8::MAX;
+        }
+        self.cpl_steps = cpl_steps;
+        result?;
+        self.asm_off.push(self.asm.len() as u32);
+        self.cpl_off.push(self.cpl.len() as u32);
+        self.nbr_off.push(self.nbr_slot.len() as u32);
+        Ok(())
+    }
+
+    /// Number of unknowns of the analysed system.
+    pub fn unknowns(&self) -> usize {
+        self.var.len() + 2 * self.pairs.len()
+    }
+
+    /// Off-diagonal entries of the stored upper factor (a ladder pair stores two 2x2
+    /// blocks: to its successor and to its first junctions).
+    pub fn fill_entries(&self) -> usize {
+        self.nbr_slot.len() + 8 * self.pairs.len()
+    }
+
+    /// Unknowns eliminated in ladder sweeps.
+    pub fn ladder_unknowns(&self) -> usize {
+        2 * self.pairs.len()
+    }
+
+    /// Largest number of fill neighbours of one pivot (5 in a ladder: the partner, the
+    /// next pair and the two first junctions).
+    pub fn max_fill_degree(&self) -> usize {
+        let scalar = self
+            .nbr_off
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as usize)
+            .max()
+            .unwrap_or(0);
+        if self.pairs.is_empty() {
+            scalar
+        } else {
+            scalar.max(5)
+        }
+    }
+
+    /// Factors the analysed matrix with element conductances `g` (see [`Topology`])
+    /// plus `leak` on every diagonal, and solves `J x = b` in place. `b` is indexed by
+    /// node; the reference entry is left untouched. On error `b` is left partly
+    /// transformed and the workspaces are reset for the next call.
+    pub fn factor_solve(
+        &mut self,
+        g: &[f64],
+        leak: f64,
+        b: &mut [f64],
+    ) -> Result<(), NeedPivoting> {
+        if self.too_wide || !self.analysed {
+            return Err(NeedPivoting::TooWide);
+        }
+        let t = TRASH as usize;
+        for i in 0..STRIDE {
+            self.front[t * STRIDE + i] = 0.0;
+            self.front[i * STRIDE + t] = 0.0;
+        }
+        let an = Analysis {
+            items: &self.items,
+            var: &self.var,
+            piv: &self.piv,
+            nbr_off: &self.nbr_off,
+            nbr_slot: &self.nbr_slot,
+            nbr_var: &self.nbr_var,
+            asm_off: &self.asm_off,
+            asm: &self.asm,
+            cpl_off: &self.cpl_off,
+            cpl: &self.cpl,
+            ladders: &self.ladders,
+            pairs: &self.pairs,
+            reference: self.key.reference,
+        };
+        let r = factor_solve(
+            &an,
+            g,
+            leak,
+            &mut self.front,
+            &mut self.upper,
+            &mut self.inv_piv,
+            &mut self.pair_factors,
+            b,
+        );
+        if r.is_err() {
+            self.front.fill(0.0);
+        }
+        r
+    }
+}
+
+/// The analysis, borrowed by the numeric kernels.
+struct Analysis<'a> {
+    items: &'a [u32],
+    var: &'a [u32],
+    piv: &'a [u8],
+    nbr_off: &'a [u32],
+    nbr_slot: &'a [u8],
+    nbr_var: &'a [u32],
+    asm_off: &'a [u32],
+    asm: &'a [Asm2],
+    cpl_off: &'a [u32],
+    cpl: &'a [AsmC],
+    ladders: &'a [Ladder],
+    pairs: &'a [Pair],
+    reference: usize,
+}
+
+/// Numeric factorisation with forward substitution, then backward substitution (free
+/// functions over slices, so that the compiler knows the front does not alias the
+/// analysis).
+#[allow(clippy::too_many_arguments)]
+fn factor_solve(
+    an: &Analysis,
+    g: &[f64],
+    leak: f64,
+    f: &mut [f64],
+    upper: &mut [f64],
+    inv_piv: &mut [f64],
+    pf: &mut [PairFactor],
+    b: &mut [f64],
+) -> Result<(), NeedPivoting> {
+    let f = &mut f[..STRIDE * STRIDE];
+    for &item in an.items {
+        if item & LADDER != 0 {
+            let l = &an.ladders[(item & !LADDER) as usize];
+            ladder_forward(l, an.pairs, an.reference, g, leak, f, pf, b)?;
+        } else {
+            scalar_forward(an, item as usize, g, leak, f, upper, inv_piv, b)?;
+        }
+    }
+    for &item in an.items.iter().rev() {
+        if item & LADDER != 0 {
+            let l = &an.ladders[(item & !LADDER) as usize];
+            ladder_backward(l, an.pairs, pf, b);
+        } else {
+            let k = item as usize;
+            let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
+            let mut s = b[an.var[k] as usize];
+            for (u, &x) in upper[n0..n1].iter().zip(&an.nbr_var[n0..n1]) {
+                s -= u * b[x as usize];
+            }
+            b[an.var[k] as usize] = s * inv_piv[k];
+        }
+    }
+    Ok(())
+}
+
+/// Scalar step `k`: assembles its elements into the front, eliminates its pivot
+/// (forward substitution included).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn scalar_forward(
+    an: &Analysis,
+    k: usize,
+    g: &[f64],
+    leak: f64,
+    f: &mut [f64],
+    upper: &mut [f64],
+    inv_piv: &mut [f64],
+    b: &mut [f64],
+) -> Result<(), NeedPivoting> {
+    for a in &an.asm[an.asm_off[k] as usize..an.asm_off[k + 1] as usize] {
+        let gv = g[a.g as usize];
+        let (sa, sb) = (a.sa as usize, a.sb as usize);
+        f[sa * STRIDE + sa] += gv;
+        f[sb * STRIDE + sb] += gv;
+        f[sa * STRIDE + sb] -= gv;
+        f[sb * STRIDE + sa] -= gv;
+    }
+    for c in &an.cpl[an.cpl_off[k] as usize..an.cpl_off[k + 1] as usize] {
+        let gv = g[c.g as usize];
+        let [ip, in_, op, on] = c.s.map(|x| x as usize);
+        f[ip * STRIDE + op] += gv;
+        f[ip * STRIDE + on] -= gv;
+        f[in_ * STRIDE + op] -= gv;
+        f[in_ * STRIDE + on] += gv;
+    }
+    let p = an.piv[k] as usize;
+    let pr = p * STRIDE;
+    let piv = f[pr + p] + leak;
+    f[pr + p] = 0.0;
+    let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
+    let slots = &an.nbr_slot[n0..n1];
+    let vars = &an.nbr_var[n0..n1];
+    let d = slots.len();
+    let mut lcol = [0.0f64; CAP];
+    let urow = &mut upper[n0..n1];
+    let mut amax: f64 = 0.0;
+    for (j, &s) in slots.iter().enumerate() {
+        let s = s as usize;
+        let (lc, ur) = (f[s * STRIDE + p], f[pr + s]);
+        f[s * STRIDE + p] = 0.0;
+        f[pr + s] = 0.0;
+        lcol[j] = lc;
+        urow[j] = ur;
+        amax = amax.max(lc.abs().max(ur.abs()));
+    }
+    // Written so that a NaN pivot or entry fails the test.
+    if !(piv.abs() > PIVOT_THRESHOLD * amax && piv.abs() <= f64::MAX) {
+        return Err(NeedPivoting::SmallPivot);
+    }
+    let inv = 1.0 / piv;
+    inv_piv[k] = inv;
+    // Forward substitution of this pivot, then the Schur update of the front.
+    let y = b[an.var[k] as usize];
+    for j in 0..d {
+        let l = lcol[j] * inv;
+        lcol[j] = l;
+        b[vars[j] as usize] -= l * y;
+    }
+    for (j, &sj) in slots.iter().enumerate() {
+        let row = &mut f[sj as usize * STRIDE..sj as usize * STRIDE + STRIDE];
+        let l = lcol[j];
+        for (&si, &u) in slots.iter().zip(urow.iter()) {
+            row[si as usize] -= l * u;
+        }
+    }
+    Ok(())
+}
+
+/// Eliminates a ladder by a sweep from its A end: each pair's 2x2 block (contact,
+/// rail) is inverted, its coupling to the A junctions (`S`, a 2x2 block after fill)
+/// is carried to the next pair, and the A block, the A-B coupling and the B block
+/// receive the Schur complement; the right-hand side is transformed on the way.
+/// Pair k: `z_k = v_k - W_k z_A + H_k z_{k+1}`, with `W = M^-1 S`, `H = M^-1 G` (G the
+/// diagonal of the conductors to the next pair) and `v = M^-1 b`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn ladder_forward(
+    l: &Ladder,
+    pairs: &[Pair],
+    reference: usize,
+    g: &[f64],
+    leak: f64,
+    f: &mut [f64],
+    pf: &mut [PairFactor],
+    b: &mut [f64],
+) -> Result<(), NeedPivoting> {
+    let p0 = l.p0 as usize;
+    let n = l.n as usize;
+    let pairs = &pairs[p0..p0 + n];
+    let pf = &mut pf[p0..p0 + n];
+    let rhs = |b: &[f64], x: u32| {
+        if x as usize == reference {
+            0.0
+        } else {
+            b[x as usize]
+        }
+    };
+    // Conductors into pair 0 from A.
+    let (mut gc, mut gr) = (g[pairs[0].gc as usize], g[pairs[0].gr as usize]);
+    // A block (symmetric: q11, q12, q22) starts with the conductors' own stamps.
+    let (mut q11, mut q12, mut q22): (f64, f64, f64) = (gc, 0.0, gr);
+    let (mut qa1, mut qa2) = (0.0, 0.0);
+    // Coupling of the current pair to A (rows contact, rail; columns A_c, A_r).
+    let (mut s11, mut s12, mut s21, mut s22): (f64, f64, f64, f64) = (-gc, 0.0, 0.0, -gr);
+    // Fill into the current pair's block from the previous pair, and its rhs increment.
+    let (mut f11, mut f12, mut f22): (f64, f64, f64) = (0.0, 0.0, 0.0);
+    let (mut bi1, mut bi2) = (0.0, 0.0);
+    let mut ok = true;
+    for k in 0..n {
+        let pk = &pairs[k];
+        let t = g[pk.t as usize];
+        let (ngc, ngr) = if k + 1 < n {
+            (g[pairs[k + 1].gc as usize], g[pairs[k + 1].gr as usize])
+        } else {
+            (g[l.close[0] as usize], g[l.close[1] as usize])
+        };
+        let m11 = gc + ngc + t + leak - f11;
+        let m12 = -t - f12;
+        let m22 = gr + ngr + t + leak - f22;
+        // Two scalar pivots: m11, then det / m11 against their rows.
+        let det = m11 * m22 - m12 * m12;
+        let p2 = det / m11;
+        let row1 = m12.abs().max(s11.abs()).max(s12.abs()).max(ngc.abs());
+        let row2 = m12.abs().max(s21.abs()).max(s22.abs()).max(ngr.abs());
+        ok &= m11.abs() > PIVOT_THRESHOLD * row1 && p2.abs() > PIVOT_THRESHOLD * row2;
+        let id = 1.0 / det;
+        let (i11, i12, i22) = (m22 * id, -m12 * id, m11 * id);
+        // W = M^-1 S.
+        let w = [
+            i11 * s11 + i12 * s21,
+            i11 * s12 + i12 * s22,
+            i12 * s11 + i22 * s21,
+            i12 * s12 + i22 * s22,
+        ];
+        let (b1, b2) = (rhs(b, pk.nodes[0]) + bi1, rhs(b, pk.nodes[1]) + bi2);
+        let v = [i11 * b1 + i12 * b2, i12 * b1 + i22 * b2];
+        // A block and rhs: Q -= S^T W, qa -= S^T v.
+        q11 -= s11 * w[0] + s21 * w[2];
+        q12 -= s11 * w[1] + s21 * w[3];
+        q22 -= s12 * w[1] + s22 * w[3];
+        qa1 -= s11 * v[0] + s21 * v[1];
+        qa2 -= s12 * v[0] + s22 * v[1];
+        let h = [i11 * ngc, i12 * ngr, i12 * ngc, i22 * ngr];
+        pf[k] = PairFactor { v, w, h };
+        // Next pair (or B): S' = G W, fill G M^-1 G, rhs G v.
+        (s11, s12, s21, s22) = (ngc * w[0], ngc * w[1], ngr * w[2], ngr * w[3]);
+        (f11, f12, f22) = (ngc * h[0], ngc * h[1], ngr * h[3]);
+        (bi1, bi2) = (ngc * v[0], ngr * v[1]);
+        (gc, gr) = (ngc, ngr);
+    }
+    if !(ok && q11.is_finite() && q22.is_finite() && s11.is_finite() && s22.is_finite()) {
+        return Err(NeedPivoting::SmallPivot);
+    }
+    // Scatter: A block, A-B coupling (A rows: S^T of the last pair over G, i.e. the
+    // transpose of the B rows), B block (own conductor stamps minus the fill).
+    let [sa_c, sa_r, sb_c, sb_r] = l.slots.map(|s| s as usize);
+    let at = |r: usize, c: usize| r * STRIDE + c;
+    f[at(sa_c, sa_c)] += q11;
+    f[at(sa_c, sa_r)] += q12;
+    f[at(sa_r, sa_c)] += q12;
+    f[at(sa_r, sa_r)] += q22;
+    // Eliminating the last pair leaves (P - G H) z_B + G W z_A = b_B + G v on the B rows
+    // (P: the closing conductors' own stamps), and the transpose coupling on the A rows.
+    f[at(sb_c, sa_c)] += s11;
+    f[at(sb_c, sa_r)] += s12;
+    f[at(sb_r, sa_c)] += s21;
+    f[at(sb_r, sa_r)] += s22;
+    f[at(sa_c, sb_c)] += s11;
+    f[at(sa_r, sb_c)] += s12;
+    f[at(sa_c, sb_r)] += s21;
+    f[at(sa_r, sb_r)] += s22;
+    f[at(sb_c, sb_c)] += gc - f11;
+    f[at(sb_c, sb_r)] -= f12;
+    f[at(sb_r, sb_c)] -= f12;
+    f[at(sb_r, sb_r)] += gr - f22;
+    let mut add = |x: u32, v: f64| {
+        if x as usize != reference {
+            b[x as usize] += v;
+        }
+    };
+    add(l.ends[0], qa1);
+    add(l.ends[1], qa2);
+    add(l.ends[2], bi1);
+    add(l.ends[3], bi2);
+    Ok(())
+}
+
+/// Back substitution of a ladder, from the B end, once its end junctions are solved.
+#[inline]
+fn ladder_backward(l: &Ladder, pairs: &[Pair], pf: &[PairFactor], b: &mut [f64]) {
+    let p0 = l.p0 as usize;
+    let n = l.n as usize;
+    // The reference entry of b is 0.
+    let [ac, ar, bc, br] = l.ends.map(|x| b[x as usize]);
+    let (mut z1, mut z2) = (bc, br);
+    for k in (0..n).rev() {
+        let q = &pf[p0 + k];
+        let y1 = q.v[0] - q.w[0] * ac - q.w[1] * ar + q.h[0] * z1 + q.h[1] * z2;
+        let y2 = q.v[1] - q.w[2] * ac - q.w[3] * ar + q.h[2] * z1 + q.h[3] * z2;
+        let [c, r] = pairs[p0 + k].nodes;
+        b[c as usize] = y1;
+        b[r as usize] = y2;
+        (z1, z2) = (y1, y2);
+    }
+}
+
+/// Front state of the analysis: fill masks over the slots, the variable in each slot,
+/// free slots.
+struct Front {
+    mask: [u64; CAP],
+    var_of_slot: [u32; CAP],
+    free: u64,
+}
+
+impl Front {
+    /// Slot of node `x` (allocated on first use); [`TRASH`] for the reference; `None`
+    /// when the front is full.
+    fn slot(&mut self, x: u32, reference: usize, slot_of: &mut [u8]) -> Option<u8> {
+        if x as usize == reference {
+            return Some(TRASH);
+        }
+        let s = slot_of[x as usize];
+        if s != u8::MAX {
+            return Some(s);
+        }
+        if self.free == 0 {
+            return None;
+        }
+        let s = self.free.trailing_zeros() as u8;
+        self.free &= !(1u64 << s);
+        self.mask[s as usize] = 0;
+        self.var_of_slot[s as usize] = x;
+        slot_of[x as usize] = s;
+        Some(s)
+    }
+
+    fn connect(&mut self, a: u8, b: u8) {
+        if a != TRASH && b != TRASH && a != b {
+            self.mask[a as usize] |= 1u64 << b;
+            self.mask[b as usize] |= 1u64 << a;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::powerflow::linear::DenseLu;
+    use proptest::prelude::*;
+
+    /// xorshift64*.
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+        fn unit(&mut self) -> f64 {
+            (self.next() >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, a: f64, b: f64) -> f64 {
+            a + (b - a) * self.unit()
+        }
+        fn below(&mut self, n: usize) -> usize {
+            (self.next() % n as u64) as usize
+        }
+    }
+
+    /// Dense matrix (unknowns = nodes without the reference) of the stamps.
+    fn dense_matrix(t: &Topology, g: &[f64], leak: f64) -> (Vec<usize>, Vec<Vec<f64>>) {
+        let n = t.node_count;
+        let unk: Vec<usize> = (0..n)
+            .scan(0, |k, i| {
+                Some(if i == t.reference {
+                    usize::MAX
+                } else {
+                    *k += 1;
+                    *k - 1
+                })
+            })
+            .collect();
+        let m = n - 1;
+        let mut a = vec![vec![0.0; m]; m];
+        for (i, row) in a.iter_mut().enumerate() {
+            row[i] = leak;
+        }
+        let mut add = |r: u32, c: u32, v: f64| {
+            let (r, c) = (unk[r as usize], unk[c as usize]);
+            if r != usize::MAX && c != usize::MAX {
+                a[r][c] += v;
+            }
+        };
+        for (e, &[x, y]) in t.two.iter().enumerate() {
+            add(x, x, g[e]);
+            add(y, y, g[e]);
+            add(x, y, -g[e]);
+            add(y, x, -g[e]);
+        }
+        for (c, &[ip, in_, op, on]) in t.coupling.iter().enumerate() {
+            let gx = g[t.two.len() + c];
+            add(ip, op, gx);
+            add(ip, on, -gx);
+            add(in_, op, -gx);
+            add(in_, on, gx);
+        }
+        (unk, a)
+    }
+
+    /// Solves with the structured LU and checks against the dense LU: a small residual
+    /// (backward stability) and, for a well-conditioned system, the same solution.
+    /// Returns false when the structured LU asked for pivoting.
+    fn check_against_dense(t: &Topology, g: &[f64], leak: f64, rhs: &[f64]) -> bool {
+        let mut lu = StructuredLu::default();
+        lu.analyse(t).expect("front fits");
+        let mut x = rhs.to_vec();
+        x[t.reference] = 0.0;
+        if lu.factor_solve(g, leak, &mut x).is_err() {
+            return false;
+        }
+        assert_eq!(x[t.reference], 0.0);
+        let (unk, a) = dense_matrix(t, g, leak);
+        let m = a.len();
+        // Residual of the structured solution.
+        let (mut res, mut scale) = (0.0f64, 0.0f64);
+        let xmax = x.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        for i in 0..t.node_count {
+            let ui = unk[i];
+            if ui == usize::MAX {
+                continue;
+            }
+            let mut s = -rhs[i];
+            let mut row = 0.0;
+            for j in 0..t.node_count {
+                let uj = unk[j];
+                if uj != usize::MAX {
+                    s += a[ui][uj] * x[j];
+                    row += a[ui][uj].abs();
+                }
+            }
+            res = res.max(s.abs());
+            scale = scale.max(row * xmax + rhs[i].abs());
+        }
+        assert!(res <= 1e-9 * scale, "residual {res} vs scale {scale}");
+        // Against the dense LU.
+        let mut d = DenseLu::default();
+        d.set_size(m);
+        let mut vals = vec![0.0; d.value_len()];
+        for r in 0..m {
+            for c in 0..m {
+                vals[d.slot(r, c)] = a[r][c];
+            }
+        }
+        let mut y: Vec<f64> = (0..t.node_count)
+            .filter(|&i| i != t.reference)
+            .map(|i| rhs[i])
+            .collect();
+        if d.solve(&vals, &mut y).is_ok() {
+            let ymax = y.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+            for i in 0..t.node_count {
+                if unk[i] != usize::MAX {
+                    let (p, q) = (x[i], y[unk[i]]);
+                    // Loose: the conditioning of a random system is unknown; the residual
+                    // test above is the sharp one.
+                    assert!(
+                        (p - q).abs() <= 1e-6 * ymax.max(1e-300) + 1e-9 * scale,
+                        "{p} vs {q}"
+                    );
+                }
+            }
+        }
+        true
+    }
+
+    /// Random meshed network: a spanning tree plus extra branches, trains (negative and
+    /// positive slopes) between random nodes, a few substations and converters
+    /// (unsymmetric couplings).
+    fn random_system(seed: u64) -> (Topology, Vec<f64>, Vec<f64>) {
+        let mut r = Rng(seed | 1);
+        let n = 2 + r.below(40);
+        let mut t = Topology {
+            node_count: n,
+            reference: r.below(n),
+            ..Default::default()
+        };
+        let mut g = Vec::new();
+        for k in 1..n {
+            t.two.push([k as u32, r.below(k) as u32]);
+            g.push(r.range(0.1, 1e3));
+        }
+        for _ in 0..r.below(n) {
+            t.two.push([r.below(n) as u32, r.below(n) as u32]);
+            g.push(r.range(0.1, 1e3));
+        }
+        t.branches = t.two.len();
+        for _ in 0..r.below(4) {
+            t.two.push([r.below(n) as u32, t.reference as u32]);
+            g.push(r.range(10.0, 100.0));
+        }
+        t.free.0 = t.two.len();
+        for _ in 0..r.below(n + 1) {
+            t.two.push([r.below(n) as u32, r.below(n) as u32]);
+            // Constant-power slopes -P/V^2 and positive slopes.
+            g.push(r.range(-3.0, 2.0));
+        }
+        t.free.1 = t.two.len();
+        let nc = if n >= 4 { r.below(3) } else { 0 };
+        let mut cpl = Vec::new();
+        for _ in 0..nc {
+            let ip = r.below(n);
+            let op = (ip + 1 + r.below(n - 1)) % n;
+            let (in_, on) = (t.reference, t.reference);
+            t.two.push([op as u32, on as u32]);
+            g.push(r.range(20.0, 100.0));
+            t.two.push([ip as u32, in_ as u32]);
+            g.push(r.range(-0.01, 0.01));
+            cpl.push((
+                [ip as u32, in_ as u32, op as u32, on as u32],
+                r.range(-0.5, 0.5),
+            ));
+        }
+        for (c, gx) in cpl {
+            t.coupling.push(c);
+            g.push(gx);
+        }
+        let rhs = (0..n).map(|_| r.range(-1e3, 1e3)).collect();
+        (t, g, rhs)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// The structured LU solves random meshed systems (indefinite, unsymmetric) like
+        /// the dense LU, or asks for pivoting.
+        #[test]
+        fn matches_dense_lu_on_random_systems(seed in any::<u64>()) {
+            let (t, g, rhs) = random_system(seed);
+            check_against_dense(&t, &g, 1e-8, &rhs);
+        }
+    }
+
+    /// Most random systems do not need the fallback (the diagonal pivots are fine).
+    #[test]
+    fn random_systems_rarely_need_pivoting() {
+        let mut ok = 0;
+        for seed in 0..400 {
+            let (t, g, rhs) = random_system(seed);
+            ok += usize::from(check_against_dense(&t, &g, 1e-8, &rhs));
+        }
+        assert!(ok >= 360, "{ok} of 400 solved without pivoting");
+    }
+
+    /// A zero diagonal pivot (in the analysed order) is detected, not divided by.
+    #[test]
+    fn zero_pivot_asks_for_pivoting() {
+        // Nodes 1, 2 (0 = reference): a branch 1-2 (g = 1) and devices 1-0, 2-0 of
+        // slope -1 cancel both diagonals: a = [[0, -1], [-1, 0]], regular but only with
+        // a row exchange.
+        let t = Topology {
+            node_count: 3,
+            reference: 0,
+            two: vec![[1, 2], [1, 0], [2, 0]],
+            coupling: vec![],
+            branches: 1,
+            free: (1, 3),
+        };
+        let g = [1.0, -1.0, -1.0];
+        let mut lu = StructuredLu::default();
+        lu.analyse(&t).unwrap();
+        let mut b = vec![0.0, 1.0, 2.0];
+        assert_eq!(
+            lu.factor_solve(&g, 0.0, &mut b),
+            Err(NeedPivoting::SmallPivot)
+        );
+        // The workspace is clean afterwards: a regular system solves.
+        let g = [1.0, 1.0, 1.0];
+        let mut b = vec![0.0, 1.0, 2.0];
+        lu.factor_solve(&g, 0.0, &mut b).unwrap();
+        // [[2, -1], [-1, 2]] x = [1, 2]: x = [4/3, 5/3].
+        assert!((b[1] - 4.0 / 3.0).abs() < 1e-14 && (b[2] - 5.0 / 3.0).abs() < 1e-14);
+    }
+
+    /// Double-track line (the benchmark's layout): substations every `spacing` nodes
+    /// joining both tracks' contact lines at the busbar and bonding the rails; `per`
+    /// trains per track and section, each with its own contact and rail node.
+    fn double_track(sections: usize, per: usize) -> Topology {
+        let ns = sections + 1;
+        let mut t = Topology {
+            node_count: 2 * ns,
+            reference: 1,
+            ..Default::default()
+        };
+        let mut trains = Vec::new();
+        for track in 0..2 {
+            for s in 0..sections {
+                let (mut c, mut r) = (2 * s as u32, 2 * s as u32 + 1);
+                for k in 0..per {
+                    // Interleave the node numbers of both tracks and sections.
+                    let _ = (track, k);
+                    let (tc, tr) = (t.node_count as u32, t.node_count as u32 + 1);
+                    t.node_count += 2;
+                    t.two.push([c, tc]);
+                    t.two.push([r, tr]);
+                    trains.push([tc, tr]);
+                    (c, r) = (tc, tr);
+                }
+                t.two.push([c, 2 * (s as u32 + 1)]);
+                t.two.push([r, 2 * (s as u32 + 1) + 1]);
+            }
+        }
+        t.branches = t.two.len();
+        t.free.0 = t.two.len();
+        t.two.extend(trains);
+        t.free.1 = t.two.len();
+        for s in 0..ns as u32 {
+            t.two.push([2 * s, 2 * s + 1]);
+        }
+        t
+    }
+
+    /// The front of a double-track line does not grow with the number of trains or
+    /// sections: the fill per node is bounded, so a factorisation costs O(nodes).
+    #[test]
+    fn front_is_bounded_on_double_track_lines() {
+        let mut widths = Vec::new();
+        for (sections, per) in [(8, 1), (8, 3), (8, 25), (40, 3), (200, 3)] {
+            let t = double_track(sections, per);
+            let mut lu = StructuredLu::default();
+            lu.analyse(&t).unwrap();
+            assert_eq!(lu.unknowns(), t.node_count - 1);
+            // Every train's two nodes are eliminated in a ladder sweep.
+            assert_eq!(lu.ladder_unknowns(), 4 * sections * per);
+            let fill = lu.fill_entries() as f64 / lu.unknowns() as f64;
+            widths.push((lu.max_fill_degree(), fill));
+            // And it solves: conductors of 20 S (a contact line segment of 0.5 km),
+            // substations of 33 S, trains at -1.5 S (4 MW at 1630 V).
+            let mut g = vec![20.0; t.two.len()];
+            for x in &mut g[t.free.0..t.free.1] {
+                *x = -1.5;
+            }
+            for x in &mut g[t.free.1..] {
+                *x = 33.0;
+            }
+            let rhs: Vec<f64> = (0..t.node_count).map(|i| (i % 7) as f64 - 3.0).collect();
+            if t.node_count <= 400 {
+                assert!(check_against_dense(&t, &g, 1e-8, &rhs));
+            } else {
+                let mut x = rhs.clone();
+                x[t.reference] = 0.0;
+                lu.factor_solve(&g, 1e-8, &mut x).unwrap();
+                assert!(x.iter().all(|v| v.is_finite()));
+            }
+        }
+        for &(w, fill) in &widths {
+            assert!(w <= 6 && fill <= 5.0, "{widths:?}");
+        }
+    }
+
+    /// Random double-track lines: random train counts per track and section (0 to 4),
+    /// random conductances, train slopes of either sign, sometimes a rail cross-bond
+    /// in the middle of a section (its nodes become junctions), sometimes a train
+    /// between a contact node and the reference (a chain, not a ladder).
+    #[allow(clippy::needless_range_loop)]
+    fn random_line_system(seed: u64) -> (Topology, Vec<f64>, Vec<f64>) {
+        let mut r = Rng(seed | 1);
+        let sections = 1 + r.below(6);
+        let ns = sections + 1;
+        let mut t = Topology {
+            node_count: 2 * ns,
+            reference: 1,
+            ..Default::default()
+        };
+        let (mut gb, mut trains, mut gt) = (Vec::new(), Vec::new(), Vec::new());
+        let mut mid_rail = vec![[u32::MAX; 2]; sections];
+        for track in 0..2 {
+            for s in 0..sections {
+                let (mut c, mut rl) = (2 * s as u32, 2 * s as u32 + 1);
+                let per = r.below(5);
+                for k in 0..per {
+                    let (tc, tr) = (t.node_count as u32, t.node_count as u32 + 1);
+                    t.node_count += 2;
+                    t.two.push([c, tc]);
+                    gb.push(r.range(5.0, 200.0));
+                    t.two.push([rl, tr]);
+                    gb.push(r.range(30.0, 2000.0));
+                    if r.unit() < 0.1 {
+                        trains.push([tc, t.reference as u32]);
+                    } else {
+                        trains.push([tc, tr]);
+                    }
+                    gt.push(r.range(-3.0, 2.0));
+                    if k == per / 2 {
+                        mid_rail[s][track] = tr;
+                    }
+                    (c, rl) = (tc, tr);
+                }
+                t.two.push([c, 2 * (s as u32 + 1)]);
+                gb.push(r.range(5.0, 200.0));
+                t.two.push([rl, 2 * (s as u32 + 1) + 1]);
+                gb.push(r.range(30.0, 2000.0));
+            }
+        }
+        for m in &mid_rail {
+            if m[0] != u32::MAX && m[1] != u32::MAX && r.unit() < 0.3 {
+                t.two.push([m[0], m[1]]);
+                gb.push(r.range(100.0, 1000.0));
+            }
+        }
+        t.branches = t.two.len();
+        t.free.0 = t.two.len();
+        t.two.extend(trains);
+        t.free.1 = t.two.len();
+        for s in 0..ns as u32 {
+            t.two.push([2 * s, 2 * s + 1]);
+        }
+        let mut g = gb;
+        g.extend(gt);
+        g.extend((0..ns).map(|_| r.range(10.0, 100.0)));
+        let rhs = (0..t.node_count).map(|_| r.range(-1e3, 1e3)).collect();
+        (t, g, rhs)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Ladder sweeps (and the chains and junctions around them) match the dense LU.
+        #[test]
+        fn ladders_match_dense_lu(seed in any::<u64>()) {
+            let (t, g, rhs) = random_line_system(seed);
+            check_against_dense(&t, &g, 1e-8, &rhs);
+        }
+    }
+
+    /// Random lines are eliminated mostly by ladder sweeps and rarely need pivoting.
+    #[test]
+    fn random_lines_use_ladders() {
+        let (mut ok, mut ladder, mut total) = (0, 0, 0);
+        for seed in 0..300 {
+            let (t, g, rhs) = random_line_system(seed);
+            ok += usize::from(check_against_dense(&t, &g, 1e-8, &rhs));
+            let mut lu = StructuredLu::default();
+            lu.analyse(&t).unwrap();
+            ladder += lu.ladder_unknowns();
+            total += lu.unknowns();
+        }
+        assert!(ok >= 270, "{ok} of 300 solved without pivoting");
+        // A section with a train to the reference or a rail-only cross-bond (one chain
+        // meets a junction where the other goes on) is eliminated node by node; the
+        // regular sections (about half of the unknowns here) are swept as ladders.
+        assert!(
+            ladder * 10 >= total * 4,
+            "{ladder} of {total} unknowns in ladders"
+        );
+    }
+
+    /// A changed topology is re-analysed, an unchanged one is not.
+    #[test]
+    fn analysis_is_cached_per_topology() {
+        let mut lu = StructuredLu::default();
+        let a = double_track(4, 2);
+        let mut b = a.clone();
+        b.two.swap(0, 1);
+        lu.analyse(&a).unwrap();
+        lu.analyse(&a).unwrap();
+        assert_eq!(lu.analyses, 1);
+        lu.analyse(&b).unwrap();
+        assert_eq!(lu.analyses, 2);
+    }
+}
