@@ -256,8 +256,40 @@ impl TrainModel {
     /// regenerating). `None` when `u` is outside the domain of a constant-power piece
     /// (`u <= u_min`), where `P / u` is meaningless.
     pub fn eval(&self, u: f64, u_min: f64) -> Option<Point> {
+        let l = &self.limits;
+        if self.p > 0.0 {
+            // As `piece_at`, evaluating the characteristic once.
+            let piece = if l.has_traction_derating() {
+                if u <= l.traction_zero_v {
+                    return Some(Point {
+                        i: 0.0,
+                        g: 0.0,
+                        piece: Piece::TrCutOff,
+                    });
+                }
+                if u < l.traction_full_v {
+                    Piece::TrDerated
+                } else {
+                    Piece::TrFull
+                }
+            } else {
+                Piece::TrFull
+            };
+            let (i, g) = self.piece_eval(piece, u);
+            if i > l.max_traction_current_a {
+                return Some(Point {
+                    i: l.max_traction_current_a,
+                    g: 0.0,
+                    piece: Piece::TrCurrentLimited,
+                });
+            }
+            if piece == Piece::TrFull && u <= u_min {
+                return None;
+            }
+            return Some(Point { i, g, piece });
+        }
         let piece = self.piece_at(u);
-        if matches!(piece, Piece::TrFull | Piece::RgFull) && u <= u_min {
+        if piece == Piece::RgFull && u <= u_min {
             return None;
         }
         let (i, g) = self.piece_eval(piece, u);

@@ -322,7 +322,17 @@ impl Network {
             reason: reason.to_string(),
         };
         node(&|| "reference node".into(), self.reference_node)?;
-        for (k, b) in self.branches.iter().enumerate() {
+        // Fast paths (this runs every step): one branch-free pass over the branches and
+        // one over the trains; the detailed checks below, which name the first
+        // offending element, run only when something is wrong.
+        let branches_ok = self.branches.iter().fold(true, |ok, b| {
+            ok & (b.from < n)
+                & (b.to < n)
+                & (b.resistance_ohm > 0.0)
+                & (b.resistance_ohm < f64::INFINITY)
+        });
+        let trains_ok = trains.iter().fold(true, |ok, t| ok & train_ok(t, n));
+        for (k, b) in self.branches.iter().enumerate().filter(|_| !branches_ok) {
             node(&|| format!("branch {k} from"), b.from)?;
             node(&|| format!("branch {k} to"), b.to)?;
             if !(b.resistance_ohm.is_finite() && b.resistance_ohm > 0.0) {
@@ -414,7 +424,7 @@ impl Network {
                 ));
             }
         }
-        for (k, t) in trains.iter().enumerate() {
+        for (k, t) in trains.iter().enumerate().filter(|_| !trains_ok) {
             let what = || format!("train {k}");
             node(&what, t.pos_node)?;
             node(&what, t.neg_node)?;
@@ -457,4 +467,27 @@ impl Network {
         }
         Ok(())
     }
+}
+
+/// The conditions of [`Network::validate`] on one train, evaluated without branches.
+fn train_ok(t: &TrainInjection, n: usize) -> bool {
+    let l = &t.limits;
+    let derating_ok = ((l.traction_zero_v == 0.0) & (l.traction_full_v == 0.0))
+        | (l.traction_zero_v.is_finite()
+            & (l.traction_zero_v >= 0.0)
+            & l.traction_full_v.is_finite()
+            & (l.traction_full_v > l.traction_zero_v));
+    let curtail_ok = ((l.regen_curtail_start_v == f64::INFINITY)
+        & (l.regen_curtail_end_v == f64::INFINITY))
+        | (l.regen_curtail_start_v.is_finite()
+            & (l.regen_curtail_start_v > 0.0)
+            & l.regen_curtail_end_v.is_finite()
+            & (l.regen_curtail_end_v > l.regen_curtail_start_v));
+    (t.pos_node < n)
+        & (t.neg_node < n)
+        & ((t.pos_node != t.neg_node) | (t.requested_power_w == 0.0))
+        & t.requested_power_w.is_finite()
+        & derating_ok
+        & (l.max_traction_current_a > 0.0)
+        & curtail_ok
 }

@@ -453,6 +453,10 @@ impl Linear {
                 }
             }
         }
+        if self.kind == LinearSolverKind::Structured && !self.structured_ok {
+            // Front too wide for the structured LU.
+            self.fallbacks += 1;
+        }
         if !self.pivoted_ready {
             let unknowns = self.pivoted_unknowns();
             self.build_pivoted(unknowns <= self.dense_max_unknowns);
@@ -627,14 +631,12 @@ impl Problem<'_> {
             e.f[c.input_neg_node] -= ci.i;
             e.cin.push(ci);
         }
-        let mut merit = 0.0;
-        let mut max_f: f64 = 0.0;
-        for (i, &fi) in e.f.iter().enumerate() {
-            if i != r {
-                merit += fi * fi;
-            }
-            max_f = max_f.max(fi.abs());
-        }
+        // Squared residual over the unknowns (the reference row excluded), largest
+        // residual over all nodes.
+        let fr = std::mem::replace(&mut e.f[r], 0.0);
+        let mut merit = sum_sq(&e.f);
+        let max_f = max_abs(&e.f, 0.0).max(fr.abs());
+        e.f[r] = fr;
         if !(merit.is_finite() && e.valid && !e.out_of_box) {
             e.valid = false;
             merit = f64::INFINITY;
@@ -642,6 +644,48 @@ impl Problem<'_> {
         e.merit = merit;
         e.max_f = max_f;
     }
+}
+
+/// Largest of `init` and the `|x_i|` (NaN entries are ignored, as by `f64::max`), in
+/// four independent lanes.
+fn max_abs(x: &[f64], init: f64) -> f64 {
+    let mut m = [init; 4];
+    let chunks = x.chunks_exact(4);
+    for &v in chunks.remainder() {
+        let a = v.abs();
+        m[0] = if a > m[0] { a } else { m[0] };
+    }
+    for c in chunks {
+        for j in 0..4 {
+            let a = c[j].abs();
+            m[j] = if a > m[j] { a } else { m[j] };
+        }
+    }
+    m[0].max(m[1]).max(m[2].max(m[3]))
+}
+
+/// Dot product, in four independent lanes.
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let mut s = [0.0f64; 4];
+    for (k, (a, b)) in x.iter().zip(y).enumerate() {
+        s[k & 3] += a * b;
+    }
+    (s[0] + s[1]) + (s[2] + s[3])
+}
+
+/// Sum of squares, in four independent lanes.
+fn sum_sq(x: &[f64]) -> f64 {
+    let mut s = [0.0f64; 4];
+    let chunks = x.chunks_exact(4);
+    for &v in chunks.remainder() {
+        s[0] += v * v;
+    }
+    for c in chunks {
+        for j in 0..4 {
+            s[j] += c[j] * c[j];
+        }
+    }
+    (s[0] + s[1]) + (s[2] + s[3])
 }
 
 /// Why one Newton attempt failed.
@@ -782,8 +826,8 @@ impl NewtonState {
             self.d[r] = 0.0;
             lin.solve(&mut self.d).map_err(|_| Fail::Singular)?;
 
-            let raw = self.d.iter().fold(0.0f64, |a, &x| a.max(x.abs()));
-            let vscale = self.cur.v.iter().fold(1.0f64, |a, &x| a.max(x.abs()));
+            let raw = max_abs(&self.d, 0.0);
+            let vscale = max_abs(&self.cur.v, 1.0);
             let max_step = p.max_step_rel * prob.v_ref;
             let mut alpha = if raw > max_step { max_step / raw } else { 1.0 };
             alpha = self.dead_zone_cap(prob, alpha);
@@ -871,6 +915,8 @@ pub struct PowerFlowSolver {
     /// Flat start of the current network (computed only when needed).
     flat: Vec<f64>,
     lo_v: Vec<f64>,
+    /// Result vectors being built (swapped with the output's when accepted).
+    scratch: PowerFlowSolution,
 }
 
 /// Shape of a structured factorisation (see [`LinearSolverKind::Structured`]). A
@@ -1269,14 +1315,56 @@ impl PowerFlowSolver {
     }
 
     /// Checks the accepted iterate (KCL, validity, power balance) and writes the
-    /// solution into `out` (only when every check passes).
+    /// solution into `out` (only when every check passes). Per-element results are
+    /// built once, in scratch vectors that are then swapped with `out`'s.
     fn build_solution(
-        &self,
+        &mut self,
         ctx: &Ctx,
         served_fraction: f64,
         voltage_collapse: bool,
         iterations: usize,
         out: &mut PowerFlowSolution,
+    ) -> Result<(), PowerFlowError> {
+        let mut sc = std::mem::take(&mut self.scratch);
+        let r = self.build_into(ctx, served_fraction, voltage_collapse, iterations, &mut sc);
+        if r.is_ok() {
+            std::mem::swap(&mut out.branch_currents_a, &mut sc.branch_currents_a);
+            std::mem::swap(&mut out.substations, &mut sc.substations);
+            std::mem::swap(&mut out.trains, &mut sc.trains);
+            std::mem::swap(&mut out.converters, &mut sc.converters);
+            out.node_voltages_v.clear();
+            out.node_voltages_v.extend_from_slice(&self.st.cur.v);
+            out.converter_loss_w = sc.converter_loss_w;
+            out.conductor_loss_w = sc.conductor_loss_w;
+            out.substation_internal_loss_w = sc.substation_internal_loss_w;
+            out.inversion_loss_w = sc.inversion_loss_w;
+            out.returned_power_w = sc.returned_power_w;
+            out.leakage_loss_w = sc.leakage_loss_w;
+            out.rectifier_source_power_w = sc.rectifier_source_power_w;
+            out.regen_delivered_w = sc.regen_delivered_w;
+            out.traction_consumed_w = sc.traction_consumed_w;
+            out.curtailed_power_w = sc.curtailed_power_w;
+            out.unserved_power_w = sc.unserved_power_w;
+            out.served_fraction = sc.served_fraction;
+            out.voltage_collapse = sc.voltage_collapse;
+            out.iterations = sc.iterations;
+            out.total_iterations = sc.total_iterations;
+            out.max_kcl_residual_a = sc.max_kcl_residual_a;
+            out.balance = sc.balance;
+            out.linear_solver = sc.linear_solver;
+        }
+        self.scratch = sc;
+        r
+    }
+
+    /// Fills `sc` (all but the node voltages) from the accepted iterate.
+    fn build_into(
+        &self,
+        ctx: &Ctx,
+        served_fraction: f64,
+        voltage_collapse: bool,
+        iterations: usize,
+        sc: &mut PowerFlowSolution,
     ) -> Result<(), PowerFlowError> {
         let (net, trains, params) = (ctx.net, ctx.trains, ctx.params);
         let total_iterations = ctx.total;
@@ -1288,26 +1376,52 @@ impl PowerFlowSolver {
                 max_kcl_residual_a: e.max_f,
             });
         }
-        // Totals first (nothing is written before the balance check passes).
-        let mut conductor_loss_w = 0.0;
-        for (b, &g) in net.branches.iter().zip(ctx.gb) {
+        // Sums in four lanes (no long chain of dependent additions).
+        let mut closs = [0.0f64; 4];
+        sc.branch_currents_a.clear();
+        for (k, (b, &g)) in net.branches.iter().zip(ctx.gb).enumerate() {
             let dv = v[b.from] - v[b.to];
-            conductor_loss_w += dv * dv * g;
+            sc.branch_currents_a.push(dv * g);
+            closs[k & 3] += dv * dv * g;
         }
-        let leakage_loss_w: f64 = (0..net.node_count)
-            .filter(|&i| i != net.reference_node)
-            .map(|i| params.leakage_conductance_s * v[i] * v[i])
-            .sum();
+        let conductor_loss_w = (closs[0] + closs[1]) + (closs[2] + closs[3]);
+        let r = net.reference_node;
+        let vr = v.get(r).copied().unwrap_or(0.0);
+        let leakage_loss_w = params.leakage_conductance_s * (sum_sq(v) - vr * vr);
+
         let (ns, nt, nc) = (net.substations.len(), trains.len(), net.converters.len());
         let (mut src, mut internal, mut inv_loss, mut returned) = (0.0, 0.0, 0.0, 0.0);
-        for k in 0..ns {
+        sc.substations.truncate(ns);
+        for (k, s) in net.substations.iter().enumerate() {
             let p = self.sub_point(net, k);
             src += p.source_power_w;
             internal += p.internal_loss_w;
             inv_loss += p.inversion_loss_w;
             returned += p.returned_power_w;
+            let mut id = sc
+                .substations
+                .get_mut(k)
+                .map(|r| std::mem::take(&mut r.id))
+                .unwrap_or_default();
+            id.clone_from(&s.id);
+            let res = SubstationResult {
+                id,
+                voltage_v: p.voltage_v,
+                current_a: p.current_a,
+                power_w: p.voltage_v * p.current_a,
+                source_power_w: p.source_power_w,
+                internal_loss_w: p.internal_loss_w,
+                returned_power_w: p.returned_power_w,
+                inversion_loss_w: p.inversion_loss_w,
+                state: p.state,
+            };
+            match sc.substations.get_mut(k) {
+                Some(slot) => *slot = res,
+                None => sc.substations.push(res),
+            }
         }
         let (mut regen, mut traction, mut curtailed, mut unserved) = (0.0, 0.0, 0.0, 0.0);
+        sc.trains.clear();
         for k in 0..nt {
             let p = self.train_point(trains, ns, k);
             if p.delivered_power_w >= 0.0 {
@@ -1317,10 +1431,24 @@ impl PowerFlowSolver {
             }
             curtailed += p.curtailed_power_w;
             unserved += p.unserved_power_w;
+            sc.trains.push(p);
         }
         let mut conv_loss = 0.0;
-        for k in 0..nc {
-            conv_loss += self.conv_point(net, ns, nt, k).loss_w;
+        sc.converters.truncate(nc);
+        for (k, c) in net.converters.iter().enumerate() {
+            let mut res = self.conv_point(net, ns, nt, k);
+            conv_loss += res.loss_w;
+            let mut id = sc
+                .converters
+                .get_mut(k)
+                .map(|r| std::mem::take(&mut r.id))
+                .unwrap_or_default();
+            id.clone_from(&c.id);
+            res.id = id;
+            match sc.converters.get_mut(k) {
+                Some(slot) => *slot = res,
+                None => sc.converters.push(res),
+            }
         }
 
         let supply_w = src + regen;
@@ -1337,7 +1465,7 @@ impl PowerFlowSolver {
         // Tellegen: demand - supply = sum_i V_i f_i exactly, f the remaining KCL
         // residuals. Their power (up to kcl_tolerance_a * sum |V|, milliwatts at MVDC
         // voltages) is reported apart, so the check measures the bookkeeping alone.
-        let residual_power_w: f64 = v.iter().zip(&e.f).map(|(vi, fi)| vi * fi).sum();
+        let residual_power_w = dot(v, &e.f);
         let relative_error = (supply_w - demand_w + residual_power_w).abs() / gross;
         if relative_error > params.balance_tolerance_rel {
             return Err(PowerFlowError::BalanceMismatch {
@@ -1346,83 +1474,29 @@ impl PowerFlowSolver {
                 relative_error,
             });
         }
-
-        // Write the solution, reusing `out`'s vectors and strings.
-        out.node_voltages_v.clear();
-        out.node_voltages_v.extend_from_slice(v);
-        out.branch_currents_a.clear();
-        out.branch_currents_a.extend(
-            net.branches
-                .iter()
-                .zip(ctx.gb)
-                .map(|(b, &g)| (v[b.from] - v[b.to]) * g),
-        );
-        out.substations.truncate(ns);
-        for (k, s) in net.substations.iter().enumerate() {
-            let p = self.sub_point(net, k);
-            let mut id = out
-                .substations
-                .get_mut(k)
-                .map(|r| std::mem::take(&mut r.id))
-                .unwrap_or_default();
-            id.clone_from(&s.id);
-            let r = SubstationResult {
-                id,
-                voltage_v: p.voltage_v,
-                current_a: p.current_a,
-                power_w: p.voltage_v * p.current_a,
-                source_power_w: p.source_power_w,
-                internal_loss_w: p.internal_loss_w,
-                returned_power_w: p.returned_power_w,
-                inversion_loss_w: p.inversion_loss_w,
-                state: p.state,
-            };
-            match out.substations.get_mut(k) {
-                Some(slot) => *slot = r,
-                None => out.substations.push(r),
-            }
-        }
-        out.trains.clear();
-        out.trains
-            .extend((0..nt).map(|k| self.train_point(trains, ns, k)));
-        out.converters.truncate(nc);
-        for (k, c) in net.converters.iter().enumerate() {
-            let mut r = self.conv_point(net, ns, nt, k);
-            let mut id = out
-                .converters
-                .get_mut(k)
-                .map(|r| std::mem::take(&mut r.id))
-                .unwrap_or_default();
-            id.clone_from(&c.id);
-            r.id = id;
-            match out.converters.get_mut(k) {
-                Some(slot) => *slot = r,
-                None => out.converters.push(r),
-            }
-        }
-        out.converter_loss_w = conv_loss;
-        out.conductor_loss_w = conductor_loss_w;
-        out.substation_internal_loss_w = internal;
-        out.inversion_loss_w = inv_loss;
-        out.returned_power_w = returned;
-        out.leakage_loss_w = leakage_loss_w;
-        out.rectifier_source_power_w = src;
-        out.regen_delivered_w = regen;
-        out.traction_consumed_w = traction;
-        out.curtailed_power_w = curtailed;
-        out.unserved_power_w = unserved;
-        out.served_fraction = served_fraction;
-        out.voltage_collapse = voltage_collapse;
-        out.iterations = iterations;
-        out.total_iterations = total_iterations;
-        out.max_kcl_residual_a = e.max_f;
-        out.balance = PowerBalance {
+        sc.converter_loss_w = conv_loss;
+        sc.conductor_loss_w = conductor_loss_w;
+        sc.substation_internal_loss_w = internal;
+        sc.inversion_loss_w = inv_loss;
+        sc.returned_power_w = returned;
+        sc.leakage_loss_w = leakage_loss_w;
+        sc.rectifier_source_power_w = src;
+        sc.regen_delivered_w = regen;
+        sc.traction_consumed_w = traction;
+        sc.curtailed_power_w = curtailed;
+        sc.unserved_power_w = unserved;
+        sc.served_fraction = served_fraction;
+        sc.voltage_collapse = voltage_collapse;
+        sc.iterations = iterations;
+        sc.total_iterations = total_iterations;
+        sc.max_kcl_residual_a = e.max_f;
+        sc.balance = PowerBalance {
             supply_w,
             demand_w,
             residual_power_w,
             relative_error,
         };
-        out.linear_solver = self.lin.last_used;
+        sc.linear_solver = self.lin.last_used;
         Ok(())
     }
 }

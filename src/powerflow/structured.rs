@@ -103,8 +103,6 @@ struct Ladder {
     p0: u32,
     n: u32,
     ends: [u32; 4],
-    /// Front slots of `ends` at the ladder's step.
-    slots: [u8; 4],
     /// Conductors from the last pair to B (contact, rail).
     close: [u32; 2],
 }
@@ -145,6 +143,15 @@ pub(crate) struct StructuredLu {
     te: Vec<u32>,
     junction: Vec<bool>,
     visited: Vec<bool>,
+    in_ladder: Vec<bool>,
+    ladder_done: Vec<bool>,
+    /// Ladders at each node (CSR), for the junction-level order.
+    lptr: Vec<u32>,
+    ladj: Vec<u32>,
+    /// Key of the cached junction level (see `analyse_uncached`) and its outcome.
+    rkey: Vec<u32>,
+    rkey_scratch: Vec<u32>,
+    junction_level_ok: Option<bool>,
     jqueue: Vec<u32>,
     /// Item of each node.
     pos: Vec<u32>,
@@ -169,6 +176,8 @@ pub(crate) struct StructuredLu {
     cpl: Vec<AsmC>,
     ladders: Vec<Ladder>,
     pairs: Vec<Pair>,
+    /// Front slots of each ladder's ends (junction level).
+    ladder_slots: Vec<[u8; 4]>,
     // --- numeric ---
     front: Vec<f64>,
     /// Upper factor of the scalar steps (pivot row over its fill neighbours), laid out
@@ -201,8 +210,35 @@ impl StructuredLu {
 
     fn analyse_uncached(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
         self.node_info(topo);
-        self.order(topo);
-        self.front_simulation(topo)?;
+        self.find_ladders(topo);
+        // Junction level: the elements outside ladders and the ladders' end junctions.
+        // Unchanged while trains only move within (or between) occupied sections.
+        let mut rkey = std::mem::take(&mut self.rkey_scratch);
+        rkey.clear();
+        rkey.push(topo.node_count as u32);
+        rkey.push(topo.reference as u32);
+        for (e, &[a, b]) in topo.two.iter().enumerate() {
+            if a != b && !self.in_ladder[a as usize] && !self.in_ladder[b as usize] {
+                rkey.extend([e as u32, a, b]);
+            }
+        }
+        rkey.push(NONE);
+        for c in &topo.coupling {
+            rkey.extend(c);
+        }
+        rkey.push(NONE);
+        for l in &self.ladders {
+            rkey.extend(l.ends);
+        }
+        let reuse = self.junction_level_ok.is_some() && rkey == self.rkey;
+        std::mem::swap(&mut self.rkey, &mut rkey);
+        self.rkey_scratch = rkey;
+        if !reuse {
+            self.junction_level_ok = Some(self.junction_level(topo).is_ok());
+        }
+        if self.junction_level_ok != Some(true) {
+            return Err(NeedPivoting::TooWide);
+        }
         let nf = self.nbr_slot.len();
         self.upper.resize(nf, 0.0);
         self.inv_piv.resize(self.var.len(), 0.0);
@@ -214,13 +250,10 @@ impl StructuredLu {
         Ok(())
     }
 
-    /// Adjacency (CSR, duplicates allowed), conductor and train incidences, junctions.
+    /// Conductor and train incidences of every node, junctions.
     fn node_info(&mut self, topo: &Topology) {
         let n = topo.node_count;
         let r = topo.reference;
-        let valid = |x: u32| x as usize != r;
-        self.ptr.clear();
-        self.ptr.resize(n + 1, 0);
         self.bdeg.clear();
         self.bdeg.resize(n, 0);
         self.be.clear();
@@ -231,22 +264,6 @@ impl StructuredLu {
         self.te.resize(n, NONE);
         self.junction.clear();
         self.junction.resize(n, false);
-        let ptr = &mut self.ptr;
-        let mut count = |a: u32, b: u32| {
-            if a != b && valid(a) && valid(b) {
-                ptr[a as usize + 1] += 1;
-                ptr[b as usize + 1] += 1;
-            }
-        };
-        for &[a, b] in &topo.two {
-            count(a, b);
-        }
-        for &[ip, in_, op, on] in &topo.coupling {
-            count(ip, op);
-            count(ip, on);
-            count(in_, op);
-            count(in_, on);
-        }
         for (e, &[a, b]) in topo.two[..topo.branches].iter().enumerate() {
             if a != b {
                 for x in [a as usize, b as usize] {
@@ -278,125 +295,38 @@ impl StructuredLu {
                 self.junction[x as usize] = true;
             }
         }
-        for i in 0..n {
-            ptr[i + 1] += ptr[i];
-            if self.bdeg[i] != 2 || i == r {
-                self.junction[i] = true;
-            }
+        for (i, j) in self.junction.iter_mut().enumerate() {
+            *j |= self.bdeg[i] != 2 || i == r;
         }
-        let total = ptr[n] as usize;
-        self.adj.clear();
-        self.adj.resize(total, 0);
-        // Fill (ptr[i] is advanced to the end of row i, then restored).
-        let adj = &mut self.adj;
-        let mut push = |a: u32, b: u32| {
-            if a != b && valid(a) && valid(b) {
-                let pa = &mut ptr[a as usize];
-                adj[*pa as usize] = b;
-                *pa += 1;
-                let pb = &mut ptr[b as usize];
-                adj[*pb as usize] = a;
-                *pb += 1;
-            }
-        };
-        for &[a, b] in &topo.two {
-            push(a, b);
-        }
-        for &[ip, in_, op, on] in &topo.coupling {
-            push(ip, op);
-            push(ip, on);
-            push(in_, op);
-            push(in_, on);
-        }
-        for i in (1..=n).rev() {
-            ptr[i] = ptr[i - 1];
-        }
-        ptr[0] = 0;
     }
 
-    /// Elimination order (see the module documentation): `items`, `var`, `ladders`,
-    /// `pairs`, and `pos` of every node.
-    fn order(&mut self, topo: &Topology) {
-        let n = topo.node_count;
-        let r = topo.reference;
+    /// Finds every ladder entered from a junction by a conductor (see [`Ladder`]) and
+    /// marks its nodes `in_ladder`.
+    fn find_ladders(&mut self, topo: &Topology) {
         self.visited.clear();
-        self.visited.resize(n, false);
-        self.items.clear();
-        self.var.clear();
+        self.visited.resize(topo.node_count, false);
+        self.in_ladder.clear();
+        self.in_ladder.resize(topo.node_count, false);
         self.ladders.clear();
         self.pairs.clear();
-        self.jqueue.clear();
-        self.pos.clear();
-        self.pos.resize(n, u32::MAX);
-        if r < n {
-            self.visited[r] = true;
-        }
-        for s in 0..n {
-            if self.junction[s] && !self.visited[s] {
-                self.visited[s] = true;
-                self.jqueue.push(s as u32);
-                let mut head = self.jqueue.len() - 1;
-                while head < self.jqueue.len() {
-                    let j = self.jqueue[head] as usize;
-                    head += 1;
-                    for t in self.ptr[j]..self.ptr[j + 1] {
-                        let w = self.adj[t as usize] as usize;
-                        if self.visited[w] {
-                            continue;
-                        }
-                        if self.junction[w] {
-                            self.visited[w] = true;
-                            self.jqueue.push(w as u32);
-                        } else if !self.ladder_from(topo, j, w) {
-                            self.visited[w] = true;
-                            self.group_from(w);
-                        }
-                    }
-                    self.scalar(j);
+        for &[a, b] in &topo.two[..topo.branches] {
+            let (ja, jb) = (self.junction[a as usize], self.junction[b as usize]);
+            if ja != jb {
+                let (j, w) = if ja { (a, b) } else { (b, a) };
+                if !self.visited[w as usize] {
+                    self.ladder_from(topo, j as usize, w as usize);
                 }
             }
         }
-        for s in 0..n {
-            if !self.visited[s] {
-                self.visited[s] = true;
-                self.group_from(s);
+        for p in &self.pairs {
+            for v in p.nodes {
+                self.in_ladder[v as usize] = true;
             }
         }
     }
 
-    /// Appends a scalar elimination step of node `v`.
-    fn scalar(&mut self, v: usize) {
-        self.pos[v] = self.items.len() as u32;
-        self.items.push(self.var.len() as u32);
-        self.var.push(v as u32);
-    }
-
-    /// Eliminates the group of interior nodes containing `w` (already marked visited)
-    /// node by node, breadth first from `w`; junctions met on the way join the
-    /// junction queue.
-    fn group_from(&mut self, w: usize) {
-        let mut idx = self.var.len();
-        self.scalar(w);
-        while idx < self.var.len() {
-            let u = self.var[idx] as usize;
-            idx += 1;
-            for t in self.ptr[u]..self.ptr[u + 1] {
-                let x = self.adj[t as usize] as usize;
-                if self.visited[x] {
-                    continue;
-                }
-                self.visited[x] = true;
-                if self.junction[x] {
-                    self.jqueue.push(x as u32);
-                } else {
-                    self.scalar(x);
-                }
-            }
-        }
-    }
-
-    /// Recognises the ladder entered from junction `j` at interior node `w` and appends
-    /// it as one item; false (nothing changed) when the group of `w` is not a ladder.
+    /// Recognises the ladder entered from junction `j` at interior node `w`; appends it
+    /// (nodes marked visited) and returns true, or returns false with nothing changed.
     fn ladder_from(&mut self, topo: &Topology, j: usize, w: usize) -> bool {
         let other = |e: u32, x: u32| {
             let [a, b] = topo.two[e as usize];
@@ -437,6 +367,7 @@ impl StructuredLu {
         let p0 = self.pairs.len();
         let a_ends = [j32, other(ey, y)];
         let (mut x, mut y, mut ex, mut ey) = (w32, y, ex, ey);
+        let next = |e: u32, be: &[u32; 2]| if be[0] == e { be[1] } else { be[0] };
         loop {
             self.pairs.push(Pair {
                 nodes: [x, y],
@@ -444,10 +375,8 @@ impl StructuredLu {
                 gr: ey,
                 t: self.te[x as usize],
             });
-            if self.pairs.len() - p0 > topo.node_count {
-                break;
-            }
-            let next = |e: u32, be: &[u32; 2]| if be[0] == e { be[1] } else { be[0] };
+            self.visited[x as usize] = true;
+            self.visited[y as usize] = true;
             let (nex, ney) = (
                 next(ex, &self.be[x as usize]),
                 next(ey, &self.be[y as usize]),
@@ -455,70 +384,249 @@ impl StructuredLu {
             let (nx, ny) = (other(nex, x), other(ney, y));
             match (boundary(self, nx), boundary(self, ny)) {
                 (true, true) => {
-                    let l = self.ladders.len() as u32;
                     self.ladders.push(Ladder {
                         p0: p0 as u32,
                         n: (self.pairs.len() - p0) as u32,
                         ends: [a_ends[0], a_ends[1], nx, ny],
-                        slots: [TRASH; 4],
                         close: [nex, ney],
                     });
-                    let item = self.items.len() as u32;
-                    self.items.push(LADDER | l);
-                    for p in &self.pairs[p0..] {
-                        for v in p.nodes {
-                            self.visited[v as usize] = true;
-                            self.pos[v as usize] = item;
-                        }
-                    }
-                    for e in [a_ends[1], nx, ny] {
-                        if !self.visited[e as usize] {
-                            self.visited[e as usize] = true;
-                            self.jqueue.push(e);
-                        }
-                    }
                     return true;
                 }
-                (false, false) => {
-                    if self.visited[nx as usize]
-                        || self.pairs[p0..].iter().any(|p| p.nodes.contains(&nx))
-                        || partner(self, nx) != Some(ny)
-                    {
-                        break;
-                    }
+                // `partner` refuses visited nodes: no cycles.
+                (false, false) if !self.visited[nx as usize] && partner(self, nx) == Some(ny) => {
                     (x, y, ex, ey) = (nx, ny, nex, ney);
                 }
                 _ => break,
+            }
+        }
+        for p in &self.pairs[p0..] {
+            for v in p.nodes {
+                self.visited[v as usize] = false;
             }
         }
         self.pairs.truncate(p0);
         false
     }
 
-    /// Buckets the elements by the item of their first eliminated terminal and
-    /// simulates the front: slots, exact fill by bitmasks, assembly lists.
-    fn front_simulation(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
+    /// Elimination order and front simulation of the junction level: the junctions,
+    /// the interior nodes outside ladders and the ladders as items (their end
+    /// junctions as a clique), from `rkey`.
+    fn junction_level(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
+        let n = topo.node_count;
         let r = topo.reference;
         let valid = |x: u32| x as usize != r;
-        let mi = self.items.len();
+        // Elements of the junction level (from the key): (g index, a, b).
+        let sep = self.rkey[2..].iter().position(|&x| x == NONE).unwrap() + 2;
+        let elems: Vec<[u32; 3]> = self.rkey[2..sep]
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        // Adjacency (CSR, duplicates allowed) of the junction level, and the ladders at
+        // each node.
+        self.ptr.clear();
+        self.ptr.resize(n + 1, 0);
+        self.lptr.clear();
+        self.lptr.resize(n + 1, 0);
+        let pairs_of = |e: &[u32; 3]| [(e[1], e[2])];
+        let cpl_pairs = |c: &[u32; 4]| [(c[0], c[2]), (c[0], c[3]), (c[1], c[2]), (c[1], c[3])];
+        {
+            let ptr = &mut self.ptr;
+            let mut count = |a: u32, b: u32| {
+                if a != b && valid(a) && valid(b) {
+                    ptr[a as usize + 1] += 1;
+                    ptr[b as usize + 1] += 1;
+                }
+            };
+            for e in &elems {
+                for (a, b) in pairs_of(e) {
+                    count(a, b);
+                }
+            }
+            for c in &topo.coupling {
+                for (a, b) in cpl_pairs(c) {
+                    count(a, b);
+                }
+            }
+            for l in &self.ladders {
+                for &x in &l.ends {
+                    self.lptr[x as usize + 1] += 1;
+                }
+            }
+            for i in 0..n {
+                ptr[i + 1] += ptr[i];
+                self.lptr[i + 1] += self.lptr[i];
+            }
+        }
+        self.adj.clear();
+        self.adj.resize(self.ptr[n] as usize, 0);
+        self.ladj.clear();
+        self.ladj.resize(self.lptr[n] as usize, 0);
+        {
+            let (ptr, adj) = (&mut self.ptr, &mut self.adj);
+            let mut push = |a: u32, b: u32| {
+                if a != b && valid(a) && valid(b) {
+                    let pa = &mut ptr[a as usize];
+                    adj[*pa as usize] = b;
+                    *pa += 1;
+                    let pb = &mut ptr[b as usize];
+                    adj[*pb as usize] = a;
+                    *pb += 1;
+                }
+            };
+            for e in &elems {
+                for (a, b) in pairs_of(e) {
+                    push(a, b);
+                }
+            }
+            for c in &topo.coupling {
+                for (a, b) in cpl_pairs(c) {
+                    push(a, b);
+                }
+            }
+            for (l, lad) in self.ladders.iter().enumerate() {
+                for &x in &lad.ends {
+                    let p = &mut self.lptr[x as usize];
+                    self.ladj[*p as usize] = l as u32;
+                    *p += 1;
+                }
+            }
+            for i in (1..=n).rev() {
+                ptr[i] = ptr[i - 1];
+                self.lptr[i] = self.lptr[i - 1];
+            }
+            ptr[0] = 0;
+            self.lptr[0] = 0;
+        }
+
+        // Order: junctions breadth first; before a junction, its ladders and its groups
+        // of other interior nodes.
+        self.visited.clear();
+        self.visited.resize(n, false);
+        self.ladder_done.clear();
+        self.ladder_done.resize(self.ladders.len(), false);
+        self.items.clear();
+        self.var.clear();
+        self.jqueue.clear();
+        self.pos.clear();
+        self.pos.resize(n, u32::MAX);
+        if r < n {
+            self.visited[r] = true;
+        }
+        for s in 0..n {
+            if self.junction[s] && !self.visited[s] {
+                self.visited[s] = true;
+                self.jqueue.push(s as u32);
+                let mut head = self.jqueue.len() - 1;
+                while head < self.jqueue.len() {
+                    let j = self.jqueue[head] as usize;
+                    head += 1;
+                    for t in self.lptr[j]..self.lptr[j + 1] {
+                        let l = self.ladj[t as usize] as usize;
+                        self.emit_ladder(l);
+                    }
+                    for t in self.ptr[j]..self.ptr[j + 1] {
+                        let w = self.adj[t as usize] as usize;
+                        if self.visited[w] {
+                            continue;
+                        }
+                        self.visited[w] = true;
+                        if self.junction[w] {
+                            self.jqueue.push(w as u32);
+                        } else {
+                            self.group_from(w);
+                        }
+                    }
+                    self.scalar(j);
+                }
+            }
+        }
+        for l in 0..self.ladders.len() {
+            self.emit_ladder(l);
+        }
+        for s in 0..n {
+            if !self.visited[s] && !self.in_ladder[s] {
+                self.visited[s] = true;
+                self.group_from(s);
+            }
+        }
+        self.front_simulation(topo, &elems)
+    }
+
+    /// Appends ladder `l` as an item (once); its end junctions join the queue.
+    fn emit_ladder(&mut self, l: usize) {
+        if self.ladder_done[l] {
+            return;
+        }
+        self.ladder_done[l] = true;
+        self.items.push(LADDER | l as u32);
+        for e in self.ladders[l].ends {
+            if !self.visited[e as usize] {
+                self.visited[e as usize] = true;
+                self.jqueue.push(e);
+            }
+        }
+    }
+
+    /// Appends a scalar elimination step of node `v`.
+    fn scalar(&mut self, v: usize) {
+        self.pos[v] = self.items.len() as u32;
+        self.items.push(self.var.len() as u32);
+        self.var.push(v as u32);
+    }
+
+    /// Eliminates the group of interior nodes (outside ladders) containing `w`,
+    /// already marked visited, node by node, breadth first from `w`; junctions met on
+    /// the way join the junction queue.
+    fn group_from(&mut self, w: usize) {
+        let mut idx = self.var.len();
+        self.scalar(w);
+        while idx < self.var.len() {
+            let u = self.var[idx] as usize;
+            idx += 1;
+            for t in self.ptr[u]..self.ptr[u + 1] {
+                let x = self.adj[t as usize] as usize;
+                if self.visited[x] {
+                    continue;
+                }
+                self.visited[x] = true;
+                if self.junction[x] {
+                    self.jqueue.push(x as u32);
+                } else {
+                    self.scalar(x);
+                }
+            }
+        }
+    }
+
+    /// Buckets the junction-level elements by the step of their first eliminated
+    /// terminal and simulates the front: slots, exact fill by bitmasks, assembly lists,
+    /// the ladders' end slots.
+    fn front_simulation(
+        &mut self,
+        topo: &Topology,
+        elems: &[[u32; 3]],
+    ) -> Result<(), NeedPivoting> {
+        let r = topo.reference;
+        let valid = |x: u32| x as usize != r;
         let pos = &self.pos;
-        let item_of = |ts: &[u32]| -> u32 {
+        // Scalar step of the first eliminated terminal (pos holds item indices, which
+        // increase with the scalar step index).
+        let first = |ts: &[u32]| -> u32 {
             ts.iter()
                 .filter(|&&x| valid(x))
                 .map(|&x| pos[x as usize])
                 .min()
                 .unwrap_or(u32::MAX)
         };
-        // Counting sort: bucket i is `bucket[bstart[i]..bstart[i + 1]]`.
+        // Counting sort by item: bucket i is `bucket[bstart[i]..bstart[i + 1]]`.
+        let mi = self.items.len();
         let bstart = &mut self.bstart;
         bstart.clear();
         bstart.resize(mi + 2, 0);
-        for &[a, b] in &topo.two {
-            if a != b {
-                let i = item_of(&[a, b]);
-                if i != u32::MAX {
-                    bstart[i as usize + 2] += 1;
-                }
+        for e in elems {
+            let i = first(&e[1..]);
+            if i != u32::MAX {
+                bstart[i as usize + 2] += 1;
             }
         }
         for i in 0..mi {
@@ -526,25 +634,22 @@ impl StructuredLu {
         }
         self.bucket.clear();
         self.bucket.resize(bstart[mi + 1] as usize, 0);
-        for (e, &[a, b]) in topo.two.iter().enumerate() {
-            if a != b {
-                let i = item_of(&[a, b]);
-                if i != u32::MAX {
-                    let at = &mut bstart[i as usize + 1];
-                    self.bucket[*at as usize] = e as u32;
-                    *at += 1;
-                }
+        for (q, e) in elems.iter().enumerate() {
+            let i = first(&e[1..]);
+            if i != u32::MAX {
+                let at = &mut bstart[i as usize + 1];
+                self.bucket[*at as usize] = q as u32;
+                *at += 1;
             }
         }
         bstart.truncate(mi + 1);
-        // Couplings are few: sort them by item.
         let mut cpl_steps = std::mem::take(&mut self.cpl_steps);
         cpl_steps.clear();
         cpl_steps.extend(
             topo.coupling
                 .iter()
                 .enumerate()
-                .map(|(c, ts)| (item_of(ts), c as u32))
+                .map(|(c, ts)| (first(ts), c as u32))
                 .filter(|&(i, _)| i != u32::MAX),
         );
         cpl_steps.sort_unstable();
@@ -559,6 +664,8 @@ impl StructuredLu {
         self.asm.clear();
         self.cpl_off.clear();
         self.cpl.clear();
+        self.ladder_slots.clear();
+        self.ladder_slots.resize(self.ladders.len(), [TRASH; 4]);
         let mut front = Front {
             mask: [0; CAP],
             var_of_slot: [0; CAP],
@@ -570,27 +677,28 @@ impl StructuredLu {
         'items: for i in 0..mi {
             let item = self.items[i];
             if item & LADDER != 0 {
-                let l = &mut self.ladders[(item & !LADDER) as usize];
-                for (k, &x) in l.ends.iter().enumerate() {
+                let l = (item & !LADDER) as usize;
+                let mut s4 = [TRASH; 4];
+                for (k, &x) in self.ladders[l].ends.iter().enumerate() {
                     let Some(s) = front.slot(x, r, slot_of) else {
                         result = Err(NeedPivoting::TooWide);
                         break 'items;
                     };
-                    l.slots[k] = s;
+                    s4[k] = s;
                 }
                 for a in 0..4 {
                     for b in a + 1..4 {
-                        front.connect(l.slots[a], l.slots[b]);
+                        front.connect(s4[a], s4[b]);
                     }
                 }
+                self.ladder_slots[l] = s4;
                 continue;
             }
             let k = item as usize;
             self.asm_off.push(self.asm.len() as u32);
             self.cpl_off.push(self.cpl.len() as u32);
             for idx in self.bstart[i]..self.bstart[i + 1] {
-                let e = self.bucket[idx as usize];
-                let [a, b] = topo.two[e as usize];
+                let [e, a, b] = elems[self.bucket[idx as usize] as usize];
                 let (Some(sa), Some(sb)) = (front.slot(a, r, slot_of), front.slot(b, r, slot_of))
                 else {
                     result = Err(NeedPivoting::TooWide);
@@ -708,6 +816,7 @@ impl StructuredLu {
             cpl_off: &self.cpl_off,
             cpl: &self.cpl,
             ladders: &self.ladders,
+            ladder_slots: &self.ladder_slots,
             pairs: &self.pairs,
             reference: self.key.reference,
         };
@@ -741,6 +850,7 @@ struct Analysis<'a> {
     cpl_off: &'a [u32],
     cpl: &'a [AsmC],
     ladders: &'a [Ladder],
+    ladder_slots: &'a [[u8; 4]],
     pairs: &'a [Pair],
     reference: usize,
 }
@@ -760,12 +870,24 @@ fn factor_solve(
     b: &mut [f64],
 ) -> Result<(), NeedPivoting> {
     let f = &mut f[..STRIDE * STRIDE];
+    let mut lcol = [0.0f64; CAP];
     for &item in an.items {
         if item & LADDER != 0 {
-            let l = &an.ladders[(item & !LADDER) as usize];
-            ladder_forward(l, an.pairs, an.reference, g, leak, f, pf, b)?;
+            let li = (item & !LADDER) as usize;
+            let l = &an.ladders[li];
+            ladder_forward(
+                l,
+                an.ladder_slots[li],
+                an.pairs,
+                an.reference,
+                g,
+                leak,
+                f,
+                pf,
+                b,
+            )?;
         } else {
-            scalar_forward(an, item as usize, g, leak, f, upper, inv_piv, b)?;
+            scalar_forward(an, item as usize, &mut lcol, g, leak, f, upper, inv_piv, b)?;
         }
     }
     for &item in an.items.iter().rev() {
@@ -792,6 +914,7 @@ fn factor_solve(
 fn scalar_forward(
     an: &Analysis,
     k: usize,
+    lcol: &mut [f64; CAP],
     g: &[f64],
     leak: f64,
     f: &mut [f64],
@@ -822,31 +945,30 @@ fn scalar_forward(
     let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
     let slots = &an.nbr_slot[n0..n1];
     let vars = &an.nbr_var[n0..n1];
-    let d = slots.len();
-    let mut lcol = [0.0f64; CAP];
+    let lcol = &mut lcol[..slots.len()];
     let urow = &mut upper[n0..n1];
-    let mut amax: f64 = 0.0;
-    for (j, &s) in slots.iter().enumerate() {
+    let (mut lsum, mut usum) = (0.0f64, 0.0f64);
+    for ((&s, lc), ur) in slots.iter().zip(lcol.iter_mut()).zip(urow.iter_mut()) {
         let s = s as usize;
-        let (lc, ur) = (f[s * STRIDE + p], f[pr + s]);
+        *lc = f[s * STRIDE + p];
+        *ur = f[pr + s];
         f[s * STRIDE + p] = 0.0;
         f[pr + s] = 0.0;
-        lcol[j] = lc;
-        urow[j] = ur;
-        amax = amax.max(lc.abs().max(ur.abs()));
+        lsum += lc.abs();
+        usum += ur.abs();
     }
-    // Written so that a NaN pivot or entry fails the test.
-    if !(piv.abs() > PIVOT_THRESHOLD * amax && piv.abs() <= f64::MAX) {
+    // Against the sums of the magnitudes of the pivot's column and row (stricter than
+    // against their largest entries); written so that NaN fails.
+    if !(piv.abs() > PIVOT_THRESHOLD * lsum.max(usum) && piv.abs() <= f64::MAX) {
         return Err(NeedPivoting::SmallPivot);
     }
     let inv = 1.0 / piv;
     inv_piv[k] = inv;
     // Forward substitution of this pivot, then the Schur update of the front.
     let y = b[an.var[k] as usize];
-    for j in 0..d {
-        let l = lcol[j] * inv;
-        lcol[j] = l;
-        b[vars[j] as usize] -= l * y;
+    for (l, &x) in lcol.iter_mut().zip(vars) {
+        *l *= inv;
+        b[x as usize] -= *l * y;
     }
     for (j, &sj) in slots.iter().enumerate() {
         let row = &mut f[sj as usize * STRIDE..sj as usize * STRIDE + STRIDE];
@@ -868,6 +990,7 @@ fn scalar_forward(
 #[inline]
 fn ladder_forward(
     l: &Ladder,
+    slots: [u8; 4],
     pairs: &[Pair],
     reference: usize,
     g: &[f64],
@@ -880,13 +1003,6 @@ fn ladder_forward(
     let n = l.n as usize;
     let pairs = &pairs[p0..p0 + n];
     let pf = &mut pf[p0..p0 + n];
-    let rhs = |b: &[f64], x: u32| {
-        if x as usize == reference {
-            0.0
-        } else {
-            b[x as usize]
-        }
-    };
     // Conductors into pair 0 from A.
     let (mut gc, mut gr) = (g[pairs[0].gc as usize], g[pairs[0].gr as usize]);
     // A block (symmetric: q11, q12, q22) starts with the conductors' own stamps.
@@ -909,12 +1025,12 @@ fn ladder_forward(
         let m11 = gc + ngc + t + leak - f11;
         let m12 = -t - f12;
         let m22 = gr + ngr + t + leak - f22;
-        // Two scalar pivots: m11, then det / m11 against their rows.
+        // Two scalar pivots, m11 and det / m11, each against the sum of the magnitudes
+        // of its row (a stricter test than against the largest entry).
         let det = m11 * m22 - m12 * m12;
-        let p2 = det / m11;
-        let row1 = m12.abs().max(s11.abs()).max(s12.abs()).max(ngc.abs());
-        let row2 = m12.abs().max(s21.abs()).max(s22.abs()).max(ngr.abs());
-        ok &= m11.abs() > PIVOT_THRESHOLD * row1 && p2.abs() > PIVOT_THRESHOLD * row2;
+        let row1 = m12.abs() + s11.abs() + s12.abs() + ngc.abs();
+        let row2 = m12.abs() + s21.abs() + s22.abs() + ngr.abs();
+        ok &= m11.abs() > PIVOT_THRESHOLD * row1 && det.abs() > PIVOT_THRESHOLD * row2 * m11.abs();
         let id = 1.0 / det;
         let (i11, i12, i22) = (m22 * id, -m12 * id, m11 * id);
         // W = M^-1 S.
@@ -924,7 +1040,8 @@ fn ladder_forward(
             i12 * s11 + i22 * s21,
             i12 * s12 + i22 * s22,
         ];
-        let (b1, b2) = (rhs(b, pk.nodes[0]) + bi1, rhs(b, pk.nodes[1]) + bi2);
+        // Pair nodes are interior: never the reference.
+        let (b1, b2) = (b[pk.nodes[0] as usize] + bi1, b[pk.nodes[1] as usize] + bi2);
         let v = [i11 * b1 + i12 * b2, i12 * b1 + i22 * b2];
         // A block and rhs: Q -= S^T W, qa -= S^T v.
         q11 -= s11 * w[0] + s21 * w[2];
@@ -945,7 +1062,7 @@ fn ladder_forward(
     }
     // Scatter: A block, A-B coupling (A rows: S^T of the last pair over G, i.e. the
     // transpose of the B rows), B block (own conductor stamps minus the fill).
-    let [sa_c, sa_r, sb_c, sb_r] = l.slots.map(|s| s as usize);
+    let [sa_c, sa_r, sb_c, sb_r] = slots.map(|s| s as usize);
     let at = |r: usize, c: usize| r * STRIDE + c;
     f[at(sa_c, sa_c)] += q11;
     f[at(sa_c, sa_r)] += q12;

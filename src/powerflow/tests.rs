@@ -1170,3 +1170,28 @@ fn solve_into_reuses_or_keeps_output() {
     assert!(solver.solve_into(&net, &bad, None, &mut out).is_err());
     assert_eq!(out, kept);
 }
+
+/// A star of 80 spokes around one busbar: its front would exceed the structured
+/// solver's capacity, so every step falls back to the pivoted LU, with the same answer
+/// as the dense reference.
+#[test]
+fn too_wide_front_falls_back_to_pivoted_lu() {
+    let spokes = 80;
+    let mut net = Network::new(2 + spokes, 0);
+    net.add_substation("S", 1, 0, diode());
+    let mut trains = Vec::new();
+    for k in 0..spokes {
+        net.add_branch(1, 2 + k, 0.05 + 0.001 * k as f64);
+        let p = 0.2e6 * ((k % 7) as f64 - 2.0);
+        trains.push(train(2 + k, 0, p, nominal()));
+    }
+    let mut solver = PowerFlowSolver::new(SolverParameters::default());
+    let s = solver.solve(&net, &trains, None).unwrap();
+    check_solution(&net, &trains, &s, solver.params());
+    assert_eq!(s.linear_solver, LinearSolverKind::Sparse);
+    assert!(solver.linear_fallbacks() > 0);
+    let d = solve(&net, &trains, &params(LinearSolverKind::Dense), None).unwrap();
+    for (a, b) in s.node_voltages_v.iter().zip(&d.node_voltages_v) {
+        assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{a} vs {b}");
+    }
+}
