@@ -5,8 +5,16 @@
 //! traction sections by DC/DC converters ([`Converter`]).
 //!
 //! Physics: domain.md section 3; solver safeguards: section 3b; voltage limits:
-//! section 4 (EN 50163). Entry points: [`PowerFlowSolver::solve`] (reusable
-//! workspaces, warm start) and [`solve`] (one shot).
+//! section 4 (EN 50163). Entry points: [`PowerFlowSolver::solve_into`] (reusable
+//! workspaces and output, warm start: no allocation per step in a simulation loop),
+//! [`PowerFlowSolver::solve`] (returns a new solution) and [`solve`] (one shot).
+//!
+//! Linear algebra: by default a structure-exploiting sparse LU
+//! ([`LinearSolverKind::Structured`], `structured.rs`) whose elimination order is
+//! computed in O(nodes) from the chains and junctions of the network and whose
+//! factorisation costs O(nodes); the dense and faer sparse LUs with partial pivoting
+//! (`linear.rs`) stay selectable and are its fallback. Benchmarks:
+//! `benches/powerflow.rs`, results in `results/bench/`.
 
 mod device;
 mod linear;
