@@ -15,7 +15,11 @@ fn render(summary: &serde_json::Value) -> String {
         .into_iter()
         .map(|(path, leaf)| match leaf {
             // Residuals are rounding noise: only their bound is a figure.
-            Leaf::Number(x) if path.contains("residual") || path.contains("balance_error") => {
+            Leaf::Number(x)
+                if path.contains("residual")
+                    || path.contains("balance")
+                    || path.ends_with("relative_error") =>
+            {
                 format!(
                     "{path} {}\n",
                     if x.abs() < 1e-6 {
@@ -25,6 +29,8 @@ fn render(summary: &serde_json::Value) -> String {
                     }
                 )
             }
+            // Below 1e-9 (kWh, V, A, s) a figure is zero up to rounding.
+            Leaf::Number(x) if x.abs() < 1e-9 => format!("{path} = 0\n"),
             Leaf::Number(x) => format!("{path} = {}\n", short(round_sig(x, 6))),
             Leaf::Text(t) => format!("{path} = {t:?}\n"),
         })

@@ -74,10 +74,12 @@ pub fn load_file_checked<T: DeserializeOwned + Validate>(
     let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
     let text = std::str::from_utf8(bytes).map_err(|_| {
         // parse_bytes gives the proper error for text that is not UTF-8.
-        parse_bytes::<T>(&file, bytes).err().unwrap_or_else(|| InputError::Io {
-            file: file.clone(),
-            source: std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8"),
-        })
+        parse_bytes::<T>(&file, bytes)
+            .err()
+            .unwrap_or_else(|| InputError::Io {
+                file: file.clone(),
+                source: std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8"),
+            })
     })?;
     let value: T = deserialize_str(&file, text)?;
     // The file's own problems and those against the other files, all at once.

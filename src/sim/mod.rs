@@ -172,6 +172,8 @@ pub struct SupplyRecord {
     pub max_kcl_residual_a: f64,
     pub max_balance_error: f64,
     pub newton_iterations: u64,
+    /// Steps whose accepted solve fell back from the structured to a general LU.
+    pub linear_fallback_steps: u64,
 }
 
 /// The power supply of one scenario, for [`crate::traffic::sim::simulate_traffic_with_progress`].
@@ -191,6 +193,8 @@ pub struct ElectricalSupply {
     steps_done: u64,
     /// Wall-clock time spent assembling and solving (s).
     pub solve_time_s: f64,
+    /// The last solution (its buffers are reused).
+    solution: PowerFlowSolution,
     pub record: SupplyRecord,
 }
 
@@ -221,6 +225,7 @@ impl ElectricalSupply {
             max_kcl_residual_a: 0.0,
             max_balance_error: 0.0,
             newton_iterations: 0,
+            linear_fallback_steps: 0,
         };
         Self {
             step: system.workspace(),
@@ -234,6 +239,7 @@ impl ElectricalSupply {
             sample_every: 0,
             steps_done: 0,
             solve_time_s: 0.0,
+            solution: PowerFlowSolution::default(),
             record,
         }
     }
@@ -329,6 +335,8 @@ impl ElectricalSupply {
         rec.max_kcl_residual_a = rec.max_kcl_residual_a.max(sol.max_kcl_residual_a);
         rec.max_balance_error = rec.max_balance_error.max(sol.balance.relative_error);
         rec.newton_iterations += sol.total_iterations as u64;
+        rec.linear_fallback_steps +=
+            u64::from(sol.linear_solver != crate::powerflow::LinearSolverKind::Structured);
     }
 }
 
@@ -357,9 +365,9 @@ impl PowerSupply for ElectricalSupply {
         } else {
             None
         };
-        let sol = self
-            .solver
-            .solve(&self.step.net, &self.step.injections, warm)
+        let mut sol = std::mem::take(&mut self.solution);
+        self.solver
+            .solve_into(&self.step.net, &self.step.injections, warm, &mut sol)
             .map_err(|e| e.to_string())?;
         let base = self.system.base_node_count();
         self.warm.clear();
@@ -378,6 +386,7 @@ impl PowerSupply for ElectricalSupply {
         delivered_w.extend(sol.trains.iter().map(|r| r.delivered_power_w));
         self.solve_time_s += clock.elapsed().as_secs_f64();
         self.book(time_s, step_s, demands, &sol);
+        self.solution = sol;
         Ok(())
     }
 }

@@ -114,6 +114,8 @@ pub struct ElectricalSummary {
     pub max_kcl_residual_a: f64,
     pub max_balance_relative_error: f64,
     pub mean_newton_iterations: f64,
+    /// Steps solved with a general LU because the structured one did not apply.
+    pub linear_fallback_steps: u64,
 }
 
 fn kind_name(s: &SupplySpec) -> &'static str {
@@ -184,6 +186,7 @@ pub fn summarise_supply(
         max_kcl_residual_a: rec.max_kcl_residual_a,
         max_balance_relative_error: rec.max_balance_error,
         mean_newton_iterations: rec.newton_iterations as f64 / n,
+        linear_fallback_steps: rec.linear_fallback_steps,
     })
 }
 
