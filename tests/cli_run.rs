@@ -42,9 +42,32 @@ fn the_reference_day_keeps_its_timetable() {
         "conflicts.csv",
         "trajectory.csv",
         "train_graph.svg",
+        "substations.csv",
+        "trains.csv",
+        "zones.csv",
+        "voltage_envelope.csv",
+        "substation_timeseries.csv",
+        "load_duration.svg",
+        "voltage_envelope.svg",
     ] {
         assert!(dir.path().join(file).is_file(), "{file}");
     }
+    // Issue 5: the energy balance of the whole day closes to 1e-6 of the energy
+    // delivered, and regeneration splits exactly into reused + returned + burned.
+    let e = &s["electrical"]["energy"];
+    let f = |k: &str| e[k].as_f64().unwrap_or_else(|| panic!("{k} in {e}"));
+    assert!(f("balance_residual_relative").abs() < 1e-6, "{e}");
+    let split = f("regen_reused_kwh") + f("regen_returned_kwh") + f("regen_burned_kwh");
+    assert!((split - f("regen_offered_kwh")).abs() <= 1e-9 * f("regen_offered_kwh"));
+    assert!(
+        f("regen_burned_kwh") > 0.0 && f("regen_returned_kwh") == 0.0,
+        "diodes: {e}"
+    );
+    // Every substation is rated and assessed.
+    let subs = s["electrical"]["substations"].as_array().unwrap();
+    assert_eq!(subs.len(), 10);
+    assert!(subs.iter().all(|x| x["rating"]["pass"].is_boolean()));
+    assert!(stdout(&o).contains("verdict") && stdout(&o).contains("regeneration"));
 }
 
 #[test]
