@@ -67,6 +67,25 @@ fn the_reference_day_keeps_its_timetable() {
     let subs = s["electrical"]["substations"].as_array().unwrap();
     assert_eq!(subs.len(), 10);
     assert!(subs.iter().all(|x| x["rating"]["pass"].is_boolean()));
+    // The busbar current is the sum of the feeder currents, so the feeders' net energy
+    // adds up to the substation's.
+    for x in subs {
+        let net = x["power"]["net_energy_kwh"].as_f64().unwrap();
+        let feeders: f64 = x["feeders"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|fd| {
+                fd["energy_delivered_kwh"].as_f64().unwrap()
+                    - fd["energy_returned_kwh"].as_f64().unwrap()
+            })
+            .sum();
+        assert!(
+            (feeders - net).abs() < 1e-6 * net.abs(),
+            "{}: {feeders} vs {net}",
+            x["id"]
+        );
+    }
     assert!(stdout(&o).contains("verdict") && stdout(&o).contains("regeneration"));
 }
 

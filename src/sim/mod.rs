@@ -159,6 +159,9 @@ pub struct SupplyRecord {
     pub substation_current_a: Vec<Vec<f64>>,
     /// Per substation, per feeder in service: current per step (A).
     pub feeder_current_a: Vec<Vec<Vec<f64>>>,
+    /// Per substation, per feeder in service: energy delivered into the line and taken
+    /// back (J), as busbar voltage times feeder current (the feeder breaker's view).
+    pub feeder_energy_j: Vec<Vec<(f64, f64)>>,
     pub energy: EnergyBook,
     /// Per service (index of `Timetable::services()`).
     pub trains: Vec<TrainSupplyRecord>,
@@ -211,6 +214,11 @@ impl ElectricalSupply {
             times_s: Vec::new(),
             substation_power_w: vec![Vec::new(); n_subs],
             substation_current_a: vec![Vec::new(); n_subs],
+            feeder_energy_j: system
+                .substations
+                .iter()
+                .map(|s| vec![(0.0, 0.0); s.feeders.len()])
+                .collect(),
             feeder_current_a: system
                 .substations
                 .iter()
@@ -290,8 +298,17 @@ impl ElectricalSupply {
             };
             rec.substation_power_w[k].push(p);
             rec.substation_current_a[k].push(i);
+            let busbar_v = sol.node_voltages_v[s.busbar_node] - sol.node_voltages_v[s.return_node];
             for (f, (_, branch)) in s.feeders.iter().enumerate() {
-                rec.feeder_current_a[k][f].push(sol.branch_currents_a[*branch]);
+                let i = sol.branch_currents_a[*branch];
+                rec.feeder_current_a[k][f].push(i);
+                let e = &mut rec.feeder_energy_j[k][f];
+                let p = busbar_v * i;
+                if p >= 0.0 {
+                    e.0 += p * dt;
+                } else {
+                    e.1 -= p * dt;
+                }
             }
         }
         for (d, r) in demands.iter().zip(&sol.trains) {

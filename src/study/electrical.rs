@@ -23,6 +23,9 @@ pub const RATING_WINDOWS_S: [f64; 8] = [1.0, 60.0, 300.0, 900.0, 1800.0, 3600.0,
 #[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct FeederSummary {
     pub id: String,
+    /// Busbar voltage times feeder current, integrated: into the line and back.
+    pub energy_delivered_kwh: f64,
+    pub energy_returned_kwh: f64,
     pub current: CurrentSummary,
 }
 
@@ -230,9 +233,12 @@ fn substation_summary(
         .feeders
         .iter()
         .zip(&rec.feeder_current_a[k])
-        .map(|((id, _), i)| {
+        .zip(&rec.feeder_energy_j[k])
+        .map(|(((id, _), i), (delivered_j, returned_j))| {
             Ok(FeederSummary {
                 id: id.clone(),
+                energy_delivered_kwh: delivered_j / J_PER_KWH,
+                energy_returned_kwh: returned_j / J_PER_KWH,
                 current: CurrentSummary::from_series(&Series::new(start_s, dt, i)?, &windows)?,
             })
         })
@@ -481,8 +487,8 @@ fn substation_rows(summary: &ElectricalSummary) -> Vec<Vec<String>> {
                 s.id.clone(),
                 "feeder".into(),
                 s.in_service.to_string(),
-                String::new(),
-                String::new(),
+                f(fd.energy_delivered_kwh),
+                f(fd.energy_returned_kwh),
                 String::new(),
                 String::new(),
                 f(c.peak_current_a),
