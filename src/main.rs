@@ -97,7 +97,15 @@ enum Command {
         #[arg(long)]
         allow_missing: bool,
     },
-    /// Write the JSON Schema of every input kind.
+    /// Print the differences between two results (summary.json files or their folders).
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// Hide numbers that differ by less than this relative amount.
+        #[arg(long, default_value_t = 1e-9)]
+        tolerance: f64,
+    },
+    /// Write the JSON Schema of every input kind, and of `summary.json`.
     Schema {
         /// Folder for the `<kind>.schema.json` files.
         #[arg(long, default_value = "schemas")]
@@ -154,6 +162,7 @@ fn main() -> ExitCode {
             trains,
             out,
         } => snapshot(&network, &trains, out.as_deref()),
+        Command::Compare { a, b, tolerance } => compare(&a, &b, tolerance),
         Command::Schema { out } => schema(&out),
         Command::Sweep {
             file,
@@ -520,11 +529,33 @@ fn snapshot(network: &Path, trains: &Path, out: Option<&Path>) -> Result<(), Str
     Ok(())
 }
 
+fn compare(a: &Path, b: &Path, tolerance: f64) -> Result<(), String> {
+    use railflow::study::compare;
+    if tolerance.is_nan() || tolerance < 0.0 {
+        return Err(format!("error: --tolerance {tolerance} must be >= 0"));
+    }
+    let (va, vb) = (
+        compare::read_summary(a).map_err(|e| format!("error: {e}"))?,
+        compare::read_summary(b).map_err(|e| format!("error: {e}"))?,
+    );
+    let diffs = compare::differences(&va, &vb, tolerance);
+    print!(
+        "{}",
+        compare::format_differences(&a.display().to_string(), &b.display().to_string(), &diffs)
+    );
+    Ok(())
+}
+
 fn schema(out: &Path) -> Result<(), String> {
     for kind in InputKind::ALL {
         let path = out.join(format!("{}.schema.json", kind.name()));
         report::write_atomic(&path, kind.schema_json().as_bytes()).map_err(report_error)?;
         println!("wrote {}", path.display());
     }
+    // The output of `railflow run`, documented the same way.
+    let path = out.join("summary.schema.json");
+    let text = railflow::study::run::summary_schema_json();
+    report::write_atomic(&path, text.as_bytes()).map_err(report_error)?;
+    println!("wrote {}", path.display());
     Ok(())
 }

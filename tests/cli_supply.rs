@@ -233,3 +233,117 @@ fn an_unknown_outage_in_a_study_is_reported_in_the_study() {
     );
     assert!(err.contains("\"SS55\""), "{err}");
 }
+
+#[test]
+fn the_seed_train_sags_below_1500_v_motoring_and_rises_above_regenerating() {
+    // Seed paper figures 11 and 12 (studies/seed_single_train.json).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("seed");
+    let o = railflow(&[
+        "run",
+        "studies/seed_single_train.json",
+        "--out",
+        path_str(&out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("train_supply.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (v, req) = (col("voltage_v"), col("requested_kw"));
+    let (mut motoring, mut braking) = (0, 0);
+    for line in lines {
+        let f: Vec<f64> = line
+            .split(',')
+            .enumerate()
+            .filter(|(i, _)| *i == v || *i == req)
+            .map(|(_, x)| x.parse().unwrap())
+            .collect();
+        let (volts, kw) = if v < req { (f[0], f[1]) } else { (f[1], f[0]) };
+        if kw > 500.0 {
+            motoring += 1;
+            assert!(volts < 1500.0, "motoring at {kw} kW, {volts} V");
+        } else if kw < -500.0 {
+            braking += 1;
+            assert!(volts > 1500.0, "regenerating at {kw} kW, {volts} V");
+        }
+    }
+    assert!(
+        motoring > 30 && braking > 10,
+        "{motoring} motoring, {braking} braking steps"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let e = &s["electrical"]["energy"];
+    assert!(
+        e["balance_residual_relative"].as_f64().unwrap().abs() < 1e-9,
+        "{e}"
+    );
+    // Reversible substations take back what the single train regenerates.
+    assert!(e["regen_returned_kwh"].as_f64().unwrap() > 5.0, "{e}");
+    for plot in [
+        "train_power.svg",
+        "pantograph_voltage.svg",
+        "load_duration.svg",
+    ] {
+        assert!(out.join(plot).exists(), "{plot}");
+    }
+}
+
+#[test]
+fn compare_lists_what_changes_between_two_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    let o = railflow(&[
+        "run",
+        "studies/seed_single_train.json",
+        "--out",
+        path_str(&a),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The same study with diode substations: nothing is returned, everything burned.
+    let net: String = std::fs::read_to_string(repo_root().join("networks/seed_line_1500v.json"))
+        .unwrap()
+        .replace(
+            r#""reversible": { "no_load_v": 1500, "internal_resistance_ohm": 0.03, "inverter_start_v": 1520, "inverter_max_power_kw": 3000, "inverter_efficiency": 0.95 }"#,
+            r#""diode": { "no_load_v": 1500, "internal_resistance_ohm": 0.03 }"#,
+        );
+    assert!(net.contains("diode"));
+    std::fs::write(dir.path().join("net.json"), net).unwrap();
+    let root = repo_root();
+    let study = std::fs::read_to_string(root.join("studies/seed_single_train.json"))
+        .unwrap()
+        .replace(
+            "../networks/seed_line_1500v.json",
+            &dir.path().join("net.json").display().to_string(),
+        )
+        .replace("../timetables/", &format!("{}/timetables/", root.display()))
+        .replace(
+            "../rolling_stock/",
+            &format!("{}/rolling_stock/", root.display()),
+        );
+    std::fs::write(dir.path().join("study.json"), study).unwrap();
+    let b = dir.path().join("b");
+    let o = railflow(&[
+        "run",
+        path_str(&dir.path().join("study.json")),
+        "--out",
+        path_str(&b),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = railflow(&["compare", path_str(&a), path_str(&b)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let line = |key: &str| {
+        text.lines()
+            .find(|l| l.starts_with(key))
+            .unwrap_or_else(|| panic!("{key} missing in\n{text}"))
+            .to_string()
+    };
+    assert!(line("electrical.energy.regen_returned_kwh ").contains("-100.0 %"));
+    assert!(line("electrical.substations[SS-W].kind").contains("diode"));
+    line("electrical.energy.regen_burned_kwh ");
+    // A result compared with itself has no differences.
+    let o = railflow(&["compare", path_str(&a), path_str(&a)]);
+    assert!(stdout(&o).contains("no differences"));
+}

@@ -159,6 +159,9 @@ pub struct SupplyRecord {
     pub substation_current_a: Vec<Vec<f64>>,
     /// Per substation, per feeder in service: current per step (A).
     pub feeder_current_a: Vec<Vec<Vec<f64>>>,
+    /// Per substation, per feeder in service: energy delivered into the line and taken
+    /// back (J), as busbar voltage times feeder current (the feeder breaker's view).
+    pub feeder_energy_j: Vec<Vec<(f64, f64)>>,
     pub energy: EnergyBook,
     /// Per service (index of `Timetable::services()`).
     pub trains: Vec<TrainSupplyRecord>,
@@ -172,6 +175,8 @@ pub struct SupplyRecord {
     pub max_kcl_residual_a: f64,
     pub max_balance_error: f64,
     pub newton_iterations: u64,
+    /// Steps whose accepted solve fell back from the structured to a general LU.
+    pub linear_fallback_steps: u64,
 }
 
 /// The power supply of one scenario, for [`crate::traffic::sim::simulate_traffic_with_progress`].
@@ -191,6 +196,8 @@ pub struct ElectricalSupply {
     steps_done: u64,
     /// Wall-clock time spent assembling and solving (s).
     pub solve_time_s: f64,
+    /// The last solution (its buffers are reused).
+    solution: PowerFlowSolution,
     pub record: SupplyRecord,
 }
 
@@ -207,6 +214,11 @@ impl ElectricalSupply {
             times_s: Vec::new(),
             substation_power_w: vec![Vec::new(); n_subs],
             substation_current_a: vec![Vec::new(); n_subs],
+            feeder_energy_j: system
+                .substations
+                .iter()
+                .map(|s| vec![(0.0, 0.0); s.feeders.len()])
+                .collect(),
             feeder_current_a: system
                 .substations
                 .iter()
@@ -221,6 +233,7 @@ impl ElectricalSupply {
             max_kcl_residual_a: 0.0,
             max_balance_error: 0.0,
             newton_iterations: 0,
+            linear_fallback_steps: 0,
         };
         Self {
             step: system.workspace(),
@@ -234,6 +247,7 @@ impl ElectricalSupply {
             sample_every: 0,
             steps_done: 0,
             solve_time_s: 0.0,
+            solution: PowerFlowSolution::default(),
             record,
         }
     }
@@ -284,8 +298,17 @@ impl ElectricalSupply {
             };
             rec.substation_power_w[k].push(p);
             rec.substation_current_a[k].push(i);
+            let busbar_v = sol.node_voltages_v[s.busbar_node] - sol.node_voltages_v[s.return_node];
             for (f, (_, branch)) in s.feeders.iter().enumerate() {
-                rec.feeder_current_a[k][f].push(sol.branch_currents_a[*branch]);
+                let i = sol.branch_currents_a[*branch];
+                rec.feeder_current_a[k][f].push(i);
+                let e = &mut rec.feeder_energy_j[k][f];
+                let p = busbar_v * i;
+                if p >= 0.0 {
+                    e.0 += p * dt;
+                } else {
+                    e.1 -= p * dt;
+                }
             }
         }
         for (d, r) in demands.iter().zip(&sol.trains) {
@@ -329,6 +352,8 @@ impl ElectricalSupply {
         rec.max_kcl_residual_a = rec.max_kcl_residual_a.max(sol.max_kcl_residual_a);
         rec.max_balance_error = rec.max_balance_error.max(sol.balance.relative_error);
         rec.newton_iterations += sol.total_iterations as u64;
+        rec.linear_fallback_steps +=
+            u64::from(sol.linear_solver != crate::powerflow::LinearSolverKind::Structured);
     }
 }
 
@@ -357,9 +382,9 @@ impl PowerSupply for ElectricalSupply {
         } else {
             None
         };
-        let sol = self
-            .solver
-            .solve(&self.step.net, &self.step.injections, warm)
+        let mut sol = std::mem::take(&mut self.solution);
+        self.solver
+            .solve_into(&self.step.net, &self.step.injections, warm, &mut sol)
             .map_err(|e| e.to_string())?;
         let base = self.system.base_node_count();
         self.warm.clear();
@@ -378,6 +403,7 @@ impl PowerSupply for ElectricalSupply {
         delivered_w.extend(sol.trains.iter().map(|r| r.delivered_power_w));
         self.solve_time_s += clock.elapsed().as_secs_f64();
         self.book(time_s, step_s, demands, &sol);
+        self.solution = sol;
         Ok(())
     }
 }
