@@ -347,3 +347,75 @@ fn compare_lists_what_changes_between_two_results() {
     let o = railflow(&["compare", path_str(&a), path_str(&a)]);
     assert!(stdout(&o).contains("no differences"));
 }
+
+/// The reference line for a quarter of an hour, plotting `plot_services` (issue 5: the
+/// pantograph voltage of selected trains).
+fn plot_study(dir: &std::path::Path, plot_services: &str) -> std::path::PathBuf {
+    let root = repo_root();
+    let study = dir.join("plot.json");
+    std::fs::write(
+        &study,
+        format!(
+            r#"{{"name": "plot", "network": "{}", "timetable": "{}",
+                "rolling_stock": {{"emu8": "{}"}}, "start": "07:40:00", "end": "07:55:00",
+                "outputs": {{"plot_services": [{plot_services}]}}}}"#,
+            root.join(METRO).display(),
+            root.join("timetables/metro_line_1500v_weekday.json")
+                .display(),
+            root.join("rolling_stock/krri_emu_8car_1500v.json")
+                .display()
+        ),
+    )
+    .unwrap();
+    study
+}
+
+#[test]
+fn plot_services_are_the_trains_drawn_at_every_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = plot_study(dir.path(), r#""UP-35", "DN-36""#);
+    let out = dir.path().join("out");
+    let o = railflow(&["run", path_str(&study), "--out", path_str(&out)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let voltage = std::fs::read_to_string(out.join("pantograph_voltage.svg")).unwrap();
+    assert!(voltage.contains("Pantograph voltage of UP-35, DN-36"));
+    // One legend entry per train, besides the title.
+    for id in ["UP-35", "DN-36"] {
+        assert_eq!(voltage.matches(id).count(), 2, "{id}");
+    }
+    // No trajectory sampling in this study: the chosen trains are traced every step.
+    assert!(!out.join("train_supply.csv").exists());
+    let power = std::fs::read_to_string(out.join("train_power.svg")).unwrap();
+    for series in ["UP-35 requested", "DN-36 delivered / fed"] {
+        assert!(power.contains(series), "{series}");
+    }
+
+    // Without a choice: the lowest-voltage train's voltage; its power needs samples.
+    let study = plot_study(dir.path(), "");
+    let out = dir.path().join("default");
+    let o = railflow(&["run", path_str(&study), "--out", path_str(&out)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let voltage = std::fs::read_to_string(out.join("pantograph_voltage.svg")).unwrap();
+    assert!(voltage.contains("(lowest minimum)"));
+    assert!(!out.join("train_power.svg").exists());
+}
+
+#[test]
+fn plot_services_unknown_or_outside_the_window_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = plot_study(dir.path(), r#""UP-35", "XX-1", "UP-60""#);
+    let o = railflow(&["check", path_str(&study)]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(err.contains("plot.json:"), "{err}");
+    assert!(
+        err.contains("outputs.plot_services[1]") && err.contains("\"XX-1\""),
+        "{err}"
+    );
+    assert!(
+        err.contains("outputs.plot_services[2]")
+            && err.contains("UP-60 departs at 08:50:00, outside the study's window"),
+        "{err}"
+    );
+    assert!(!err.contains("plot_services[0]"), "{err}");
+}

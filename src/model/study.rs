@@ -100,6 +100,11 @@ pub struct Outputs {
     /// current of every substation over consecutive intervals of this length (s).
     #[serde(default = "default_supply_interval_s")]
     pub supply_interval_s: f64,
+    /// Services (ids such as `"UP-12"`) drawn in `pantograph_voltage.svg` and
+    /// `train_power.svg`, every step; default: the service that saw the lowest voltage
+    /// (its power plot needs `trajectory_interval_s`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plot_services: Vec<String>,
 }
 
 fn default_supply_interval_s() -> f64 {
@@ -117,6 +122,7 @@ impl Default for Outputs {
             service_times: true,
             train_sets: true,
             supply_interval_s: default_supply_interval_s(),
+            plot_services: Vec::new(),
         }
     }
 }

@@ -167,6 +167,8 @@ pub struct SupplyRecord {
     pub trains: Vec<TrainSupplyRecord>,
     /// Every train at every solved step, when [`ElectricalSupply::keep_train_samples`].
     pub train_samples: Vec<TrainSample>,
+    /// The services of [`ElectricalSupply::trace_services`] at every solved step.
+    pub traced_samples: Vec<TrainSample>,
     /// EN 50388 mean useful voltage by (service, feeding zone of the supply system).
     pub useful_voltage: MeanUsefulVoltage<usize, usize>,
     /// Lowest and highest pantograph voltage per chainage bin of each track (index).
@@ -193,6 +195,8 @@ pub struct ElectricalSupply {
     have_warm: bool,
     /// Keep train samples every this many steps (0: none).
     sample_every: u64,
+    /// Per service: keep its samples at every step.
+    traced: Vec<bool>,
     steps_done: u64,
     /// Wall-clock time spent assembling and solving (s).
     pub solve_time_s: f64,
@@ -227,6 +231,7 @@ impl ElectricalSupply {
             energy: EnergyBook::default(),
             trains: vec![TrainSupplyRecord::default(); services],
             train_samples: Vec::new(),
+            traced_samples: Vec::new(),
             useful_voltage: MeanUsefulVoltage::new(),
             envelope: VoltageEnvelope::new(ENVELOPE_BIN_M).expect("positive bin width"),
             steps_in_collapse: 0,
@@ -245,6 +250,7 @@ impl ElectricalSupply {
             last_train_v: vec![(f64::NAN, f64::NAN); services],
             have_warm: false,
             sample_every: 0,
+            traced: vec![false; services],
             steps_done: 0,
             solve_time_s: 0.0,
             solution: PowerFlowSolution::default(),
@@ -256,6 +262,17 @@ impl ElectricalSupply {
     /// first) in `record.train_samples`; `None` keeps none.
     pub fn keep_train_samples(mut self, every_steps: Option<u64>) -> Self {
         self.sample_every = every_steps.unwrap_or(0);
+        self
+    }
+
+    /// Keeps the voltage and power of these services (indices of
+    /// `Timetable::services()`) at every step in `record.traced_samples`.
+    pub fn trace_services(mut self, services: &[usize]) -> Self {
+        for &s in services {
+            if let Some(t) = self.traced.get_mut(s) {
+                *t = true;
+            }
+        }
         self
     }
 
@@ -335,8 +352,9 @@ impl ElectricalSupply {
             t.delivered_j += r.delivered_power_w.max(0.0) * dt;
             t.regen_fed_j += (-r.delivered_power_w).max(0.0) * dt;
             t.burned_j += r.curtailed_power_w * dt;
-            if keep {
-                rec.train_samples.push(TrainSample {
+            let traced = self.traced[d.service];
+            if keep || traced {
+                let sample = TrainSample {
                     time_s,
                     service: d.service,
                     track: d.track,
@@ -345,7 +363,13 @@ impl ElectricalSupply {
                     current_a: r.current_a,
                     requested_power_w: r.requested_power_w,
                     delivered_power_w: r.delivered_power_w,
-                });
+                };
+                if keep {
+                    rec.train_samples.push(sample);
+                }
+                if traced {
+                    rec.traced_samples.push(sample);
+                }
             }
         }
         rec.steps_in_collapse += u64::from(sol.voltage_collapse);

@@ -523,14 +523,15 @@ fn governing_label(r: &RatingAssessment) -> String {
 /// `substation_timeseries.csv` (per `interval_s`), `train_supply.csv` (every train at the
 /// trajectory interval, when sampled) and the
 /// plots `substation_power.svg`, `load_duration.svg`, `voltage_envelope.svg`,
-/// `pantograph_voltage.svg` and `train_power.svg` (the last two for the service with
-/// the lowest voltage, when trajectories are sampled) into `dir`; returns the paths.
+/// `pantograph_voltage.svg` and `train_power.svg` (the last two for `plot_services`, or
+/// the service with the lowest voltage) into `dir`; returns the paths.
 pub fn write_electrical_outputs(
     supply: &ElectricalSupply,
     summary: &ElectricalSummary,
     traffic: &TrafficResult,
     network: &Network,
     interval_s: f64,
+    plot_services: &[String],
     dir: &Path,
 ) -> Result<Vec<PathBuf>, ReportError> {
     let rec = &supply.record;
@@ -604,15 +605,15 @@ pub fn write_electrical_outputs(
         &out("voltage_envelope.svg"),
         &envelope_chart(&envelope, network, summary),
     )?;
-    if !rec.train_samples.is_empty() {
+    let plotted = PlottedServices::new(rec, summary, traffic, plot_services);
+    if plotted.services.iter().any(|&s| rec.trains[s].steps > 0) {
         report::write_svg_atomic(
             &out("pantograph_voltage.svg"),
-            &voltage_chart(rec, summary, traffic),
+            &voltage_chart(rec, summary, traffic, &plotted),
         )?;
-        report::write_svg_atomic(
-            &out("train_power.svg"),
-            &train_power_chart(rec, summary, traffic),
-        )?;
+    }
+    if let Some(chart) = train_power_chart(rec, traffic, &plotted) {
+        report::write_svg_atomic(&out("train_power.svg"), &chart)?;
     }
     Ok(written)
 }
@@ -715,75 +716,116 @@ fn time_axis(rec: &SupplyRecord) -> (&'static str, f64, f64) {
     }
 }
 
-/// The service whose pantograph voltage went lowest.
-fn plotted_service(summary: &ElectricalSummary, traffic: &TrafficResult) -> usize {
-    let who = &summary.voltage.min_voltage_service;
-    traffic
-        .services
-        .iter()
-        .position(|s| s.id == *who)
-        .unwrap_or(0)
+/// The services drawn in the train plots: those the study names in
+/// `outputs.plot_services` (their samples at every step), or else the service whose
+/// pantograph voltage went lowest (with the samples kept at the trajectory interval).
+struct PlottedServices<'a> {
+    services: Vec<usize>,
+    samples: &'a [crate::sim::TrainSample],
+    title: String,
 }
 
-/// Pantograph voltage over time of the service that saw the minimum voltage (seed
-/// paper figure 12 for the single-train study).
+impl<'a> PlottedServices<'a> {
+    fn new(
+        rec: &'a SupplyRecord,
+        summary: &ElectricalSummary,
+        traffic: &TrafficResult,
+        selected: &[String],
+    ) -> Self {
+        let index = |id: &str| traffic.services.iter().position(|s| s.id == id);
+        let services: Vec<usize> = selected.iter().filter_map(|id| index(id)).collect();
+        if services.is_empty() {
+            let who = &summary.voltage.min_voltage_service;
+            Self {
+                services: vec![index(who).unwrap_or(0)],
+                samples: &rec.train_samples,
+                title: format!("{who} (lowest minimum)"),
+            }
+        } else {
+            Self {
+                title: selected.join(", "),
+                services,
+                samples: &rec.traced_samples,
+            }
+        }
+    }
+}
+
+/// Pantograph voltage over time of the plotted services, at every step (seed paper
+/// figure 12 for the single-train study).
 fn voltage_chart(
     rec: &SupplyRecord,
     summary: &ElectricalSummary,
     traffic: &TrafficResult,
+    plotted: &PlottedServices,
 ) -> Chart {
-    let service = plotted_service(summary, traffic);
-    let who = &traffic.services[service].id;
     let (label, t0, unit) = time_axis(rec);
-    let points = rec
-        .train_samples
-        .iter()
-        .filter(|s| s.service == service)
-        .map(|s| ((s.time_s - t0) / unit, s.voltage_v))
-        .collect();
-    Chart::new(
-        format!("Pantograph voltage of {who} (lowest minimum)"),
+    let mut chart = Chart::new(
+        format!("Pantograph voltage of {}", plotted.title),
         label,
         "voltage (V)",
-    )
-    .with_series(report::Series::line(who.clone(), points))
-    .with_reference_line(
+    );
+    for &service in &plotted.services {
+        let t = &rec.trains[service];
+        let points = t
+            .voltage_v
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| {
+                let time_s = t.first_time_s + k as f64 * rec.step_s;
+                ((time_s - t0) / unit, f64::from(v))
+            })
+            .collect();
+        chart = chart.with_series(report::Series::line(
+            traffic.services[service].id.clone(),
+            points,
+        ));
+    }
+    chart.with_reference_line(
         format!("nominal {} V", summary.nominal_voltage_v),
         summary.nominal_voltage_v,
     )
 }
 
-/// Requested and delivered power at the pantograph of the same service (seed paper
-/// figure 11: traction positive, regeneration negative).
+/// Requested and delivered power at the pantograph of the plotted services (seed paper
+/// figure 11: traction positive, regeneration negative); `None` without samples.
 fn train_power_chart(
     rec: &SupplyRecord,
-    summary: &ElectricalSummary,
     traffic: &TrafficResult,
-) -> Chart {
-    let service = plotted_service(summary, traffic);
-    let who = &traffic.services[service].id;
+    plotted: &PlottedServices,
+) -> Option<Chart> {
     let (label, t0, unit) = time_axis(rec);
-    let mine: Vec<_> = rec
-        .train_samples
-        .iter()
-        .filter(|s| s.service == service)
-        .collect();
-    let series = |name: &str, f: fn(&crate::sim::TrainSample) -> f64| {
-        report::Series::line(
-            name,
-            mine.iter()
-                .map(|s| ((s.time_s - t0) / unit, f(s) / 1e3))
-                .collect(),
-        )
-    };
-    Chart::new(
-        format!("Power at the pantograph of {who}"),
+    let mut chart = Chart::new(
+        format!("Power at the pantograph of {}", plotted.title),
         label,
         "power (kW)",
-    )
-    .with_series(series("requested", |s| s.requested_power_w))
-    .with_series(series("delivered / fed", |s| s.delivered_power_w))
-    .with_reference_line("0", 0.0)
+    );
+    let mut any = false;
+    for &service in &plotted.services {
+        let mine: Vec<_> = plotted
+            .samples
+            .iter()
+            .filter(|s| s.service == service)
+            .collect();
+        any |= !mine.is_empty();
+        let prefix = if plotted.services.len() > 1 {
+            format!("{} ", traffic.services[service].id)
+        } else {
+            String::new()
+        };
+        let series = |name: &str, f: fn(&crate::sim::TrainSample) -> f64| {
+            report::Series::line(
+                format!("{prefix}{name}"),
+                mine.iter()
+                    .map(|s| ((s.time_s - t0) / unit, f(s) / 1e3))
+                    .collect(),
+            )
+        };
+        chart = chart
+            .with_series(series("requested", |s| s.requested_power_w))
+            .with_series(series("delivered / fed", |s| s.delivered_power_w));
+    }
+    any.then(|| chart.with_reference_line("0", 0.0))
 }
 
 /// The electrical summary as a compact table for the terminal: per substation energy,

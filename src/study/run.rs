@@ -153,7 +153,19 @@ pub fn run_loaded_study(
             let every = settings
                 .trajectory_interval_s
                 .map(|i| ((i / settings.step_s).round() as u64).max(1));
-            Some(ElectricalSupply::new(system, &stock, services).keep_train_samples(every))
+            let traced: Vec<usize> = study
+                .timetable
+                .services()
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| study.study.outputs.plot_services.contains(&s.id))
+                .map(|(k, _)| k)
+                .collect();
+            Some(
+                ElectricalSupply::new(system, &stock, services)
+                    .keep_train_samples(every)
+                    .trace_services(&traced),
+            )
         }
         _ => None,
     };
@@ -330,6 +342,7 @@ pub fn write_study_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, R
             r,
             &run.study.network,
             run.study.study.outputs.supply_interval_s,
+            &run.study.study.outputs.plot_services,
             dir,
         )?);
     }

@@ -864,6 +864,40 @@ impl LoadedStudy {
                     }
                 }
             });
+            let services = timetable.services();
+            let (start_s, end_s) = (s.start.seconds(), s.end.seconds());
+            p.field("outputs", |p| {
+                p.field("plot_services", |p| {
+                    for (i, id) in s.outputs.plot_services.iter().enumerate() {
+                        let Some(service) = services.iter().find(|sv| sv.id == *id) else {
+                            let first: Vec<&str> =
+                                services.iter().take(3).map(|sv| sv.id.as_str()).collect();
+                            p.index(i, |p| {
+                                p.error_here(
+                                    format!("{id:?}"),
+                                    format!(
+                                        "a service id of the timetable {} (pattern id, '-', number from 1: {}, ...)",
+                                        study.timetable,
+                                        first.join(", ")
+                                    ),
+                                )
+                            });
+                            continue;
+                        };
+                        let departs = service.departure_s;
+                        if !(departs >= start_s && departs < end_s) {
+                            p.index(i, |p| {
+                                p.message_here(format!(
+                                    "service {id} departs at {}, outside the study's window {}-{}",
+                                    crate::model::TimeOfDay(departs.max(0.0).round() as u32),
+                                    s.start,
+                                    s.end
+                                ))
+                            });
+                        }
+                    }
+                });
+            });
             let Some(v) = network.nominal_voltage_v else {
                 return;
             };
