@@ -209,21 +209,13 @@ fn a_section_without_a_source_is_an_error() {
 fn an_unknown_outage_in_a_study_is_reported_in_the_study() {
     let dir = tempfile::tempdir().unwrap();
     let root = repo_root();
-    let study = dir.path().join("outage.json");
-    std::fs::write(
-        &study,
-        format!(
-            r#"{{"name": "outage", "network": "{}", "timetable": "{}",
-                "rolling_stock": {{"emu8": "{}"}}, "start": "07:00:00", "end": "07:10:00",
-                "outages": ["SS05", "SS55"]}}"#,
-            root.join(METRO).display(),
-            root.join("timetables/metro_line_1500v_weekday.json")
-                .display(),
-            root.join("rolling_stock/krri_emu_8car_1500v.json")
-                .display()
-        ),
-    )
-    .unwrap();
+    let study = metro_study(
+        dir.path(),
+        "outage",
+        "07:00:00",
+        "07:10:00",
+        r#""outages": ["SS05", "SS55"]"#,
+    );
     let o = railflow(&["check", path_str(&study)]);
     assert_eq!(o.status.code(), Some(1));
     let err = stderr(&o);
@@ -348,17 +340,23 @@ fn compare_lists_what_changes_between_two_results() {
     assert!(stdout(&o).contains("no differences"));
 }
 
-/// The reference line for a quarter of an hour, plotting `plot_services` (issue 5: the
-/// pantograph voltage of selected trains).
-fn plot_study(dir: &std::path::Path, plot_services: &str) -> std::path::PathBuf {
+/// A study of the reference line from `start` to `end` with `extra` members, written as
+/// `dir/<name>.json`.
+fn metro_study(
+    dir: &std::path::Path,
+    name: &str,
+    start: &str,
+    end: &str,
+    extra: &str,
+) -> std::path::PathBuf {
     let root = repo_root();
-    let study = dir.join("plot.json");
+    let study = dir.join(format!("{name}.json"));
     std::fs::write(
         &study,
         format!(
-            r#"{{"name": "plot", "network": "{}", "timetable": "{}",
-                "rolling_stock": {{"emu8": "{}"}}, "start": "07:40:00", "end": "07:55:00",
-                "outputs": {{"plot_services": [{plot_services}]}}}}"#,
+            r#"{{"name": "{name}", "network": "{}", "timetable": "{}",
+                "rolling_stock": {{"emu8": "{}"}}, "start": "{start}", "end": "{end}",
+                {extra}}}"#,
             root.join(METRO).display(),
             root.join("timetables/metro_line_1500v_weekday.json")
                 .display(),
@@ -368,6 +366,13 @@ fn plot_study(dir: &std::path::Path, plot_services: &str) -> std::path::PathBuf 
     )
     .unwrap();
     study
+}
+
+/// The reference line for a quarter of an hour, plotting `plot_services` (issue 5: the
+/// pantograph voltage of selected trains).
+fn plot_study(dir: &std::path::Path, plot_services: &str) -> std::path::PathBuf {
+    let extra = format!(r#""outputs": {{"plot_services": [{plot_services}]}}"#);
+    metro_study(dir, "plot", "07:40:00", "07:55:00", &extra)
 }
 
 #[test]
