@@ -208,7 +208,6 @@ fn a_section_without_a_source_is_an_error() {
 #[test]
 fn an_unknown_outage_in_a_study_is_reported_in_the_study() {
     let dir = tempfile::tempdir().unwrap();
-    let root = repo_root();
     let study = metro_study(
         dir.path(),
         "outage",
