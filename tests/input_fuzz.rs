@@ -92,8 +92,34 @@ fn load_with_references(kind: &str, text: &str, dir: &Path) -> bool {
     }
 }
 
+/// Where and how to mutate a file: see [`mutate`].
+#[derive(Debug, Clone, Copy)]
+struct Mutation {
+    at: usize,
+    len: usize,
+    hostile: usize,
+    mode: u8,
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    (any::<usize>(), 0usize..40, 0..HOSTILE.len(), 0u8..4).prop_map(|(at, len, hostile, mode)| {
+        Mutation {
+            at,
+            len,
+            hostile,
+            mode,
+        }
+    })
+}
+
 /// `text` cut, with a chunk deleted, a value replaced by a hostile one, or deeply nested.
-fn mutate(text: &str, at: usize, len: usize, hostile: usize, mode: u8) -> String {
+fn mutate(text: &str, m: Mutation) -> String {
+    let Mutation {
+        at,
+        len,
+        hostile,
+        mode,
+    } = m;
     let a = char_floor(text, at % text.len());
     let b = char_floor(text, a + len);
     match mode {
@@ -118,26 +144,20 @@ proptest! {
     #[test]
     fn mutated_shipped_files_never_panic(
         file in 0..SHIPPED.len(),
-        at in any::<usize>(),
-        len in 0usize..40,
-        hostile in 0..HOSTILE.len(),
-        mode in 0u8..4,
+        m in mutation(),
     ) {
-        let mutated = mutate(SHIPPED[file], at, len, hostile, mode);
+        let mutated = mutate(SHIPPED[file], m);
         load_everything(&mutated);
     }
 
     #[test]
     fn mutated_sweeps_and_snapshots_load_with_their_references_without_panic(
         file in 0..WITH_REFERENCES.len(),
-        at in any::<usize>(),
-        len in 0usize..40,
-        hostile in 0..HOSTILE.len(),
-        mode in 0u8..4,
+        m in mutation(),
     ) {
         let (kind, text) = WITH_REFERENCES[file];
         let dir = tempfile::tempdir().unwrap();
-        load_with_references(kind, &mutate(text, at, len, hostile, mode), dir.path());
+        load_with_references(kind, &mutate(text, m), dir.path());
     }
 
     #[test]
