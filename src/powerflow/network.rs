@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::PowerFlowError;
+use crate::metrics::SupplyVoltageLimits;
 
 /// A resistive conductor (contact line, feeder, rail, bond) between two nodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -147,21 +148,15 @@ impl TrainElectricalLimits {
     /// For the tabled nominals (600, 750, 1500, 3000 V) the table values are used; any
     /// other nominal scales the 1500 V row.
     pub fn for_nominal(nominal_v: f64) -> Self {
-        // EN 50163 / IEC 60850: (nominal, Umin1, Umax1, Umax2).
-        const TABLE: [(f64, f64, f64, f64); 4] = [
-            (600.0, 400.0, 720.0, 800.0),
-            (750.0, 500.0, 900.0, 1000.0),
-            (1500.0, 1000.0, 1800.0, 1950.0),
-            (3000.0, 2000.0, 3600.0, 3900.0),
-        ];
-        let (umin1, umax1, umax2) = TABLE
-            .iter()
-            .find(|row| (row.0 - nominal_v).abs() < 1e-9)
-            .map(|row| (row.1, row.2, row.3))
-            .unwrap_or_else(|| {
+        // EN 50163 / IEC 60850 Table 1, one table for the whole crate.
+        let (umin1, umax1, umax2) = match SupplyVoltageLimits::for_nominal(nominal_v) {
+            Some(l) => (l.umin1_v, l.umax1_v, l.umax2_v),
+            None => {
+                let l = SupplyVoltageLimits::for_nominal(1500.0).expect("1500 V is tabled");
                 let k = nominal_v / 1500.0;
-                (1000.0 * k, 1800.0 * k, 1950.0 * k)
-            });
+                (l.umin1_v * k, l.umax1_v * k, l.umax2_v * k)
+            }
+        };
         Self {
             traction_full_v: 0.5 * (umin1 + nominal_v),
             traction_zero_v: umin1,
