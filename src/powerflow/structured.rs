@@ -7,9 +7,12 @@
 //! linked to the next by a contact and a rail conductor. The matrix is eliminated in an
 //! order computed in O(nodes) per pattern, without a general ordering library:
 //!
-//! - a node is *interior* when exactly two conductors meet there and no substation or
-//!   converter is connected (a contact or rail node at a train); every other node is a
-//!   *junction* (the reference node is a junction whose entries are dropped);
+//! - a node is *interior* when exactly two conductors and at least one train meet
+//!   there and no substation or converter is connected (a contact or rail node at a
+//!   train); every other node is a *junction* (the reference node is a junction whose
+//!   entries are dropped). A chain node without a train (the rail at a paralleling
+//!   post, the contact line at a cross-bond) is a junction, so that the trains between
+//!   two fixed points always form a ladder;
 //! - junctions are visited breadth first. Before a junction is eliminated, everything
 //!   interior next to it is: a ladder (recognised by walking both chains from the
 //!   junction) by a 2x2-block sweep whose state stays in registers, which leaves a 4x4
@@ -295,8 +298,11 @@ impl StructuredLu {
                 self.junction[x as usize] = true;
             }
         }
+        // A chain node without a train (the other conductor of a feeding or tie point)
+        // is a junction too: the trains between two fixed points then form a ladder
+        // whatever the points connect on either chain.
         for (i, j) in self.junction.iter_mut().enumerate() {
-            *j |= self.bdeg[i] != 2 || i == r;
+            *j |= self.bdeg[i] != 2 || i == r || self.tdeg[i] == 0;
         }
     }
 
