@@ -43,6 +43,14 @@ pub(crate) const CAP: usize = 63;
 const TRASH: u8 = 63;
 /// Row stride of the dense front.
 const STRIDE: usize = 64;
+/// The dense front: `STRIDE` rows of `STRIDE` slots.
+type Front64 = [[f64; STRIDE]; STRIDE];
+
+/// Index of front slot `s` (masked, so that indexing a row needs no bounds check).
+#[inline(always)]
+fn sl(s: u8) -> usize {
+    s as usize & (STRIDE - 1)
+}
 /// Threshold pivoting: the diagonal pivot must be at least this fraction of the largest
 /// off-diagonal entry of its row and column.
 pub(crate) const PIVOT_THRESHOLD: f64 = 1e-2;
@@ -182,7 +190,7 @@ pub(crate) struct StructuredLu {
     /// Front slots of each ladder's ends (junction level).
     ladder_slots: Vec<[u8; 4]>,
     // --- numeric ---
-    front: Vec<f64>,
+    front: Vec<[f64; STRIDE]>,
     /// Upper factor of the scalar steps (pivot row over its fill neighbours), laid out
     /// like `nbr_*`.
     upper: Vec<f64>,
@@ -249,7 +257,7 @@ impl StructuredLu {
             .resize(self.pairs.len(), PairFactor::default());
         // The front is all zeros between factorisations (each pivot clears its row and
         // column, a failed factorisation clears everything).
-        self.front.resize(STRIDE * STRIDE, 0.0);
+        self.front.resize(STRIDE, [0.0; STRIDE]);
         Ok(())
     }
 
@@ -807,8 +815,8 @@ impl StructuredLu {
         }
         let t = TRASH as usize;
         for i in 0..STRIDE {
-            self.front[t * STRIDE + i] = 0.0;
-            self.front[i * STRIDE + t] = 0.0;
+            self.front[t][i] = 0.0;
+            self.front[i][t] = 0.0;
         }
         let an = Analysis {
             items: &self.items,
@@ -837,7 +845,7 @@ impl StructuredLu {
             b,
         );
         if r.is_err() {
-            self.front.fill(0.0);
+            self.front.fill([0.0; STRIDE]);
         }
         r
     }
@@ -869,13 +877,13 @@ fn factor_solve(
     an: &Analysis,
     g: &[f64],
     leak: f64,
-    f: &mut [f64],
+    f: &mut [[f64; STRIDE]],
     upper: &mut [f64],
     inv_piv: &mut [f64],
     pf: &mut [PairFactor],
     b: &mut [f64],
 ) -> Result<(), NeedPivoting> {
-    let f = &mut f[..STRIDE * STRIDE];
+    let f: &mut Front64 = (&mut f[..STRIDE]).try_into().expect("front of STRIDE rows");
     let mut lcol = [0.0f64; CAP];
     for &item in an.items {
         if item & LADDER != 0 {
@@ -923,31 +931,30 @@ fn scalar_forward(
     lcol: &mut [f64; CAP],
     g: &[f64],
     leak: f64,
-    f: &mut [f64],
+    f: &mut Front64,
     upper: &mut [f64],
     inv_piv: &mut [f64],
     b: &mut [f64],
 ) -> Result<(), NeedPivoting> {
     for a in &an.asm[an.asm_off[k] as usize..an.asm_off[k + 1] as usize] {
         let gv = g[a.g as usize];
-        let (sa, sb) = (a.sa as usize, a.sb as usize);
-        f[sa * STRIDE + sa] += gv;
-        f[sb * STRIDE + sb] += gv;
-        f[sa * STRIDE + sb] -= gv;
-        f[sb * STRIDE + sa] -= gv;
+        let (sa, sb) = (sl(a.sa), sl(a.sb));
+        f[sa][sa] += gv;
+        f[sb][sb] += gv;
+        f[sa][sb] -= gv;
+        f[sb][sa] -= gv;
     }
     for c in &an.cpl[an.cpl_off[k] as usize..an.cpl_off[k + 1] as usize] {
         let gv = g[c.g as usize];
-        let [ip, in_, op, on] = c.s.map(|x| x as usize);
-        f[ip * STRIDE + op] += gv;
-        f[ip * STRIDE + on] -= gv;
-        f[in_ * STRIDE + op] -= gv;
-        f[in_ * STRIDE + on] += gv;
+        let [ip, in_, op, on] = c.s.map(sl);
+        f[ip][op] += gv;
+        f[ip][on] -= gv;
+        f[in_][op] -= gv;
+        f[in_][on] += gv;
     }
-    let p = an.piv[k] as usize;
-    let pr = p * STRIDE;
-    let piv = f[pr + p] + leak;
-    f[pr + p] = 0.0;
+    let p = sl(an.piv[k]);
+    let piv = f[p][p] + leak;
+    f[p][p] = 0.0;
     let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
     let slots = &an.nbr_slot[n0..n1];
     let vars = &an.nbr_var[n0..n1];
@@ -955,11 +962,11 @@ fn scalar_forward(
     let urow = &mut upper[n0..n1];
     let (mut lsum, mut usum) = (0.0f64, 0.0f64);
     for ((&s, lc), ur) in slots.iter().zip(lcol.iter_mut()).zip(urow.iter_mut()) {
-        let s = s as usize;
-        *lc = f[s * STRIDE + p];
-        *ur = f[pr + s];
-        f[s * STRIDE + p] = 0.0;
-        f[pr + s] = 0.0;
+        let s = sl(s);
+        *lc = f[s][p];
+        *ur = f[p][s];
+        f[s][p] = 0.0;
+        f[p][s] = 0.0;
         lsum += lc.abs();
         usum += ur.abs();
     }
@@ -976,11 +983,10 @@ fn scalar_forward(
         *l *= inv;
         b[x as usize] -= *l * y;
     }
-    for (j, &sj) in slots.iter().enumerate() {
-        let row = &mut f[sj as usize * STRIDE..sj as usize * STRIDE + STRIDE];
-        let l = lcol[j];
+    for (&sj, &l) in slots.iter().zip(lcol.iter()) {
+        let row = &mut f[sl(sj)];
         for (&si, &u) in slots.iter().zip(urow.iter()) {
-            row[si as usize] -= l * u;
+            row[sl(si)] -= l * u;
         }
     }
     Ok(())
@@ -1001,7 +1007,7 @@ fn ladder_forward(
     reference: usize,
     g: &[f64],
     leak: f64,
-    f: &mut [f64],
+    f: &mut Front64,
     pf: &mut [PairFactor],
     b: &mut [f64],
 ) -> Result<(), NeedPivoting> {
@@ -1068,26 +1074,25 @@ fn ladder_forward(
     }
     // Scatter: A block, A-B coupling (A rows: S^T of the last pair over G, i.e. the
     // transpose of the B rows), B block (own conductor stamps minus the fill).
-    let [sa_c, sa_r, sb_c, sb_r] = slots.map(|s| s as usize);
-    let at = |r: usize, c: usize| r * STRIDE + c;
-    f[at(sa_c, sa_c)] += q11;
-    f[at(sa_c, sa_r)] += q12;
-    f[at(sa_r, sa_c)] += q12;
-    f[at(sa_r, sa_r)] += q22;
+    let [sa_c, sa_r, sb_c, sb_r] = slots.map(sl);
+    f[sa_c][sa_c] += q11;
+    f[sa_c][sa_r] += q12;
+    f[sa_r][sa_c] += q12;
+    f[sa_r][sa_r] += q22;
     // Eliminating the last pair leaves (P - G H) z_B + G W z_A = b_B + G v on the B rows
     // (P: the closing conductors' own stamps), and the transpose coupling on the A rows.
-    f[at(sb_c, sa_c)] += s11;
-    f[at(sb_c, sa_r)] += s12;
-    f[at(sb_r, sa_c)] += s21;
-    f[at(sb_r, sa_r)] += s22;
-    f[at(sa_c, sb_c)] += s11;
-    f[at(sa_r, sb_c)] += s12;
-    f[at(sa_c, sb_r)] += s21;
-    f[at(sa_r, sb_r)] += s22;
-    f[at(sb_c, sb_c)] += gc - f11;
-    f[at(sb_c, sb_r)] -= f12;
-    f[at(sb_r, sb_c)] -= f12;
-    f[at(sb_r, sb_r)] += gr - f22;
+    f[sb_c][sa_c] += s11;
+    f[sb_c][sa_r] += s12;
+    f[sb_r][sa_c] += s21;
+    f[sb_r][sa_r] += s22;
+    f[sa_c][sb_c] += s11;
+    f[sa_r][sb_c] += s12;
+    f[sa_c][sb_r] += s21;
+    f[sa_r][sb_r] += s22;
+    f[sb_c][sb_c] += gc - f11;
+    f[sb_c][sb_r] -= f12;
+    f[sb_r][sb_c] -= f12;
+    f[sb_r][sb_r] += gr - f22;
     let mut add = |x: u32, v: f64| {
         if x as usize != reference {
             b[x as usize] += v;
