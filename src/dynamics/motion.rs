@@ -10,6 +10,7 @@
 use super::params::TrainParams;
 use super::track::TrackLookup;
 use serde::Serialize;
+use std::cell::Cell;
 
 /// What the driver is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -234,7 +235,14 @@ pub struct TrainMotion<'a> {
     /// Electrical power the line can deliver for traction and auxiliaries (W); the
     /// tractive effort is cut to fit it. Infinite when the supply is not limiting.
     supply_limit_w: f64,
+    /// Last [`TrainMotion::brake_onset`] evaluation: (s, v) bits and the result. It is a
+    /// pure function of (s, v) while the targets stay the same; the integrator asks for
+    /// it several times at the same state (end of a substep, mode decision, next
+    /// substep's events).
+    onset_cache: Cell<Option<OnsetCache>>,
 }
+
+type OnsetCache = (u64, u64, f64, Option<usize>);
 
 /// Root-finding tolerance for event times (s).
 const EVENT_TIME_TOL_S: f64 = 1e-10;
@@ -281,6 +289,7 @@ impl<'a> TrainMotion<'a> {
             control: Control::Traction,
             stopped_at_s: None,
             supply_limit_w: f64::INFINITY,
+            onset_cache: Cell::new(None),
         };
         motion.decide();
         motion
@@ -304,6 +313,7 @@ impl<'a> TrainMotion<'a> {
     pub fn set_authority_m(&mut self, end_m: Option<f64>) {
         let i = self.authority_index();
         self.targets[i].pos_m = end_m.unwrap_or(f64::INFINITY);
+        self.onset_cache.set(None);
         self.decide();
     }
 
@@ -422,12 +432,13 @@ impl<'a> TrainMotion<'a> {
             let control = self.control;
             let events = self.events();
             let y_end = self.rk4(control, self.time_s, &self.y, h);
-            if self.event_value(&events, self.time_s + h, &y_end) < 0.0 {
+            let g_end = self.event_value(&events, self.time_s + h, &y_end);
+            if g_end < 0.0 {
                 self.time_s += h;
                 self.y = y_end;
             } else {
-                let tau = self.locate_event(control, &events, h);
-                self.y = self.rk4(control, self.time_s, &self.y, tau);
+                let (tau, y_tau) = self.locate_event(control, &events, h, (y_end, g_end));
+                self.y = y_tau;
                 self.time_s += tau;
             }
             self.decide();
@@ -461,6 +472,18 @@ impl<'a> TrainMotion<'a> {
     /// How far the brake-onset curve is crossed: >= 0 means braking must start now for
     /// some target ahead. Returns the value and the target index.
     fn brake_onset(&self, s: f64, v: f64) -> (f64, Option<usize>) {
+        let key = (s.to_bits(), v.to_bits());
+        if let Some((ks, kv, g, target)) = self.onset_cache.get()
+            && (ks, kv) == key
+        {
+            return (g, target);
+        }
+        let r = self.brake_onset_uncached(s, v);
+        self.onset_cache.set(Some((key.0, key.1, r.0, r.1)));
+        r
+    }
+
+    fn brake_onset_uncached(&self, s: f64, v: f64) -> (f64, Option<usize>) {
         let p = self.params;
         let a_nat = self.natural_decel_ms2(s, v);
         let mut worst = (f64::NEG_INFINITY, None);
@@ -691,14 +714,22 @@ impl<'a> TrainMotion<'a> {
     }
 
     /// Time into the substep of the first event, within `EVENT_TIME_TOL_S`, on the side
-    /// where it has happened (Illinois false position, falling back to bisection).
-    fn locate_event(&self, control: Control, e: &Events, h: f64) -> f64 {
+    /// where it has happened (Illinois false position, falling back to bisection), and
+    /// the state there. `end` is the state at `h` and its event value.
+    fn locate_event(
+        &self,
+        control: Control,
+        e: &Events,
+        h: f64,
+        end: (State, f64),
+    ) -> (f64, State) {
         let g = |tau: f64| {
             let y = self.rk4(control, self.time_s, &self.y, tau);
-            self.event_value(e, self.time_s + tau, &y)
+            (self.event_value(e, self.time_s + tau, &y), y)
         };
         let (mut lo, mut hi) = (0.0, h);
-        let (mut g_lo, mut g_hi) = (g(lo).min(-f64::MIN_POSITIVE), g(hi));
+        let (mut y_hi, mut g_hi) = end;
+        let mut g_lo = g(lo).0.min(-f64::MIN_POSITIVE);
         let mut side: i32 = 0;
         for _ in 0..200 {
             if hi - lo <= EVENT_TIME_TOL_S {
@@ -708,10 +739,11 @@ impl<'a> TrainMotion<'a> {
             if !(mid > lo && mid < hi) || (hi - lo) > 0.5 * h && side.abs() > 2 {
                 mid = 0.5 * (lo + hi);
             }
-            let g_mid = g(mid);
+            let (g_mid, y_mid) = g(mid);
             if g_mid >= 0.0 {
                 hi = mid;
                 g_hi = g_mid;
+                y_hi = y_mid;
                 if side == 1 {
                     g_lo *= 0.5;
                 }
@@ -725,7 +757,7 @@ impl<'a> TrainMotion<'a> {
                 side = if side <= -1 { side - 1 } else { -1 };
             }
         }
-        hi
+        (hi, y_hi)
     }
 
     fn segment_at(&self, s: f64) -> Segment {
