@@ -21,6 +21,7 @@ use crate::dynamics::{
 };
 use crate::model::{Timetable, TrainSets};
 use crate::traffic::graph::{NetworkGraph, RouteError, RouteProfile};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// How trains are kept apart.
@@ -702,26 +703,35 @@ fn prepare_patterns(
                 })?;
             let lookup = TrackLookup::new(&route.profile);
             let params = &stock[stock_index].1;
-            let mut legs = Vec::new();
-            for w in route.stops.windows(2) {
-                let mut spec = RunSpec::new(w[0].route_m, w[1].route_m);
-                spec.dt_s = settings.step_s.min(1.0);
-                spec.remotor_below_ms = kmh_to_ms(settings.remotor_below_kmh);
-                if let Some(t) = w[1].run_time_s {
-                    spec.coast = CoastPolicy::MeetRunningTime(t);
-                }
-                let run =
-                    simulate_run(params, &lookup, &spec).map_err(|source| TrafficError::Run {
-                        pattern: pattern.id.clone(),
-                        from: w[0].station.clone(),
-                        to: w[1].station.clone(),
-                        source,
+            // The legs are independent runs (each a bisection over whole runs for its
+            // coasting point): planned in parallel, collected in order, so the plan and
+            // the first error reported do not depend on the threads.
+            let windows: Vec<_> = route.stops.windows(2).collect();
+            let legs = windows
+                .par_iter()
+                .map(|w| {
+                    let mut spec = RunSpec::new(w[0].route_m, w[1].route_m);
+                    spec.dt_s = settings.step_s.min(1.0);
+                    spec.remotor_below_ms = kmh_to_ms(settings.remotor_below_kmh);
+                    if let Some(t) = w[1].run_time_s {
+                        spec.coast = CoastPolicy::MeetRunningTime(t);
+                    }
+                    let run = simulate_run(params, &lookup, &spec).map_err(|source| {
+                        TrafficError::Run {
+                            pattern: pattern.id.clone(),
+                            from: w[0].station.clone(),
+                            to: w[1].station.clone(),
+                            source,
+                        }
                     })?;
-                legs.push(LegPlan {
-                    coast_from_m: run.coast_from_m,
-                    scheduled_s: w[1].run_time_s.unwrap_or(run.running_time_s),
-                });
-            }
+                    Ok(LegPlan {
+                        coast_from_m: run.coast_from_m,
+                        scheduled_s: w[1].run_time_s.unwrap_or(run.running_time_s),
+                    })
+                })
+                .collect::<Vec<Result<LegPlan, TrafficError>>>()
+                .into_iter()
+                .collect::<Result<Vec<LegPlan>, TrafficError>>()?;
             Ok(PatternPlan {
                 id: pattern.id.clone(),
                 route,
