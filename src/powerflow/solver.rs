@@ -26,8 +26,10 @@
 //!   tangent, acceptance by validity only: a current-injection-like iteration that
 //!   can cross the residual hills the descent test refuses);
 //! - convergence needs the raw (unclamped, not line-searched) Newton update below
-//!   `voltage_tolerance_rel` times the voltage scale, and every node's KCL residual
-//!   below `kcl_tolerance_a`;
+//!   `voltage_tolerance_rel` times the voltage scale, or its a-posteriori error bound
+//!   `q / (1 - q) |dV|` after two full steps contracting by `q` with no device changing
+//!   piece (`contraction_estimate`), and every node's KCL residual below
+//!   `kcl_tolerance_a`;
 //! - a leakage conductance from every node to the reference keeps the network regular
 //!   when it floats (every substation blocked).
 //!
@@ -62,6 +64,15 @@ pub struct SolverParameters {
     pub voltage_tolerance_rel: f64,
     /// Convergence: KCL residual below this at every node.
     pub kcl_tolerance_a: f64,
+    /// Also accept an iterate whose estimated remaining error is below the voltage
+    /// tolerance: after two consecutive full, raw Newton steps with no device changing
+    /// piece, contracting by `q = |dV_k| / |dV_{k-1}|` at most
+    /// `contraction_estimate_max_q`, the error of the new iterate is bounded by
+    /// `q / (1 - q) |dV_k|` (the a-posteriori bound of a contraction). The KCL test
+    /// still applies. Saves the confirming iteration whose update is only that error.
+    pub contraction_estimate: bool,
+    /// Largest contraction ratio for which the estimate is used.
+    pub contraction_estimate_max_q: f64,
     /// Line search always on from this (1-based) iteration.
     pub line_search_from_iteration: usize,
     /// Line search also on when `max |dV|` exceeds this times the reference voltage.
@@ -113,6 +124,8 @@ impl Default for SolverParameters {
             max_iterations: 60,
             voltage_tolerance_rel: 1e-6,
             kcl_tolerance_a: 1e-7,
+            contraction_estimate: true,
+            contraction_estimate_max_q: 0.1,
             line_search_from_iteration: 4,
             line_search_large_step_rel: 0.1,
             line_search_armijo: 1e-4,
@@ -770,6 +783,8 @@ impl NewtonState {
         }
         let mut stall = 0;
         let mut box_hits = 0;
+        // Raw update of the previous iteration when it was a full step (else infinite).
+        let mut prev_full_raw = f64::INFINITY;
         for it in 1..=p.max_iterations {
             self.last_iterations = it;
             // Jacobian at the current iterate.
@@ -852,7 +867,9 @@ impl NewtonState {
                         || !use_ls
                         || t.merit <= (1.0 - 2.0 * p.line_search_armijo * alpha) * m0)
             };
+            let mut full_step = alpha == 1.0;
             if !accept(alpha, &self.trial) {
+                full_step = false;
                 let mut best = (self.trial.merit, alpha);
                 while !accept(alpha, &self.trial) {
                     alpha *= p.line_search_shrink;
@@ -877,17 +894,39 @@ impl NewtonState {
             } else {
                 stall = 0;
             }
+            let mut switched = false;
             for k in 0..ndev {
                 let (old, new) = (self.cur.pts[k].piece, self.trial.pts[k].piece);
                 if old != new {
                     self.switches[k] += 1;
                     self.other[k] = old;
+                    switched = true;
                 }
             }
             std::mem::swap(&mut self.cur, &mut self.trial);
-            if raw <= p.voltage_tolerance_rel * vscale && self.cur.max_f <= p.kcl_tolerance_a {
-                return Ok(it);
+            let tol_v = p.voltage_tolerance_rel * vscale;
+            if self.cur.max_f <= p.kcl_tolerance_a {
+                if raw <= tol_v {
+                    return Ok(it);
+                }
+                // A-posteriori bound of the new iterate's error (see
+                // `SolverParameters::contraction_estimate`).
+                let q = raw / prev_full_raw;
+                if p.contraction_estimate
+                    && !secant
+                    && full_step
+                    && !switched
+                    && q <= p.contraction_estimate_max_q
+                    && raw * q / (1.0 - q) <= tol_v
+                {
+                    return Ok(it);
+                }
             }
+            prev_full_raw = if full_step && !switched {
+                raw
+            } else {
+                f64::INFINITY
+            };
             if stall >= p.stall_limit {
                 return Err(Fail::Stalled);
             }
