@@ -11,6 +11,7 @@ use crate::report::{self, Chart, ReportError};
 use crate::sim::{ElectricalSupply, SupplyRecord};
 use crate::supply::{PlacedSubstation, SupplySystem};
 use crate::traffic::sim::TrafficResult;
+use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -140,14 +141,23 @@ pub fn summarise_supply(
     let el = network.electrical.as_ref().expect("supply has data");
     let n = rec.times_s.len().max(1) as f64;
     let start_s = rec.times_s.first().copied().unwrap_or(0.0);
-    let substations = sys
-        .substations
-        .iter()
-        .zip(&el.substations)
-        .enumerate()
-        .map(|(k, (s, spec))| substation_summary(rec, k, s, spec, el, start_s))
+    // Substations (windowed ratings over the whole run) and voltages are independent:
+    // computed in parallel, collected in order (the first error in that order wins).
+    let (substations, voltage) = rayon::join(
+        || {
+            let pairs: Vec<_> = sys.substations.iter().zip(&el.substations).collect();
+            pairs
+                .par_iter()
+                .enumerate()
+                .map(|(k, (s, spec))| substation_summary(rec, k, s, spec, el, start_s))
+                .collect::<Vec<Result<_, MetricsError>>>()
+        },
+        || voltage_summary(rec, sys, traffic),
+    );
+    let substations = substations
+        .into_iter()
         .collect::<Result<Vec<_>, MetricsError>>()?;
-    let voltage = voltage_summary(rec, sys, traffic)?;
+    let voltage = voltage?;
     let e = &rec.energy;
     let kwh = |j: f64| j / J_PER_KWH;
     let requested: f64 = rec.trains.iter().map(|t| t.requested_j).sum();

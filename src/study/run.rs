@@ -275,6 +275,29 @@ struct TrajectoryRow<'a> {
 /// Writes `summary.json`, `services.csv`, `conflicts.csv`, `trajectory.csv` (when the
 /// study asks for one) and `train_graph.svg` into `dir`; returns the paths.
 pub fn write_study_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    // The traffic and the electrical outputs go to different files: written on two
+    // threads, listed (and a failure reported) in the same order as one after the other.
+    let (traffic, electrical) = rayon::join(
+        || write_traffic_outputs(run, dir),
+        || match (&run.supply, &run.summary.electrical) {
+            (Some(supply), Some(summary)) => crate::study::electrical::write_electrical_outputs(
+                supply,
+                summary,
+                &run.result,
+                &run.study.network,
+                run.study.study.outputs.supply_interval_s,
+                dir,
+            ),
+            _ => Ok(Vec::new()),
+        },
+    );
+    let mut written = traffic?;
+    written.extend(electrical?);
+    Ok(written)
+}
+
+/// `summary.json` and the traffic outputs (services, conflicts, trajectory, train graph).
+fn write_traffic_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     let r = &run.result;
     let mut written = Vec::new();
     let mut out = |name: &str| {
@@ -322,16 +345,6 @@ pub fn write_study_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, R
         });
         report::write_csv_atomic(&out("trajectory.csv"), rows)?;
         report::write_svg_atomic(&out("train_graph.svg"), &train_graph(run))?;
-    }
-    if let (Some(supply), Some(summary)) = (&run.supply, &run.summary.electrical) {
-        written.extend(crate::study::electrical::write_electrical_outputs(
-            supply,
-            summary,
-            r,
-            &run.study.network,
-            run.study.study.outputs.supply_interval_s,
-            dir,
-        )?);
     }
     Ok(written)
 }
