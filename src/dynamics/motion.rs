@@ -431,13 +431,15 @@ impl<'a> TrainMotion<'a> {
             let h = end_s - self.time_s;
             let control = self.control;
             let events = self.events();
-            let y_end = self.rk4(control, self.time_s, &self.y, h);
+            // The first stage is the same for every trial step from this state.
+            let k1 = self.first_stage(control);
+            let y_end = self.rk4(control, self.time_s, &self.y, &k1, h);
             let g_end = self.event_value(&events, self.time_s + h, &y_end);
             if g_end < 0.0 {
                 self.time_s += h;
                 self.y = y_end;
             } else {
-                let (tau, y_tau) = self.locate_event(control, &events, h, (y_end, g_end));
+                let (tau, y_tau) = self.locate_event(control, &events, &k1, h, (y_end, g_end));
                 self.y = y_tau;
                 self.time_s += tau;
             }
@@ -720,16 +722,20 @@ impl<'a> TrainMotion<'a> {
         &self,
         control: Control,
         e: &Events,
+        k1: &State,
         h: f64,
         end: (State, f64),
     ) -> (f64, State) {
         let g = |tau: f64| {
-            let y = self.rk4(control, self.time_s, &self.y, tau);
+            let y = self.rk4(control, self.time_s, &self.y, k1, tau);
             (self.event_value(e, self.time_s + tau, &y), y)
         };
         let (mut lo, mut hi) = (0.0, h);
         let (mut y_hi, mut g_hi) = end;
-        let mut g_lo = g(lo).0.min(-f64::MIN_POSITIVE);
+        // At tau = 0 the state is the current one (no integration needed).
+        let mut g_lo = self
+            .event_value(e, self.time_s, &self.y)
+            .min(-f64::MIN_POSITIVE);
         let mut side: i32 = 0;
         for _ in 0..200 {
             if hi - lo <= EVENT_TIME_TOL_S {
@@ -849,8 +855,15 @@ impl<'a> TrainMotion<'a> {
         ]
     }
 
-    /// One classical Runge-Kutta step of length `h`, with the track segment where it starts.
-    fn rk4(&self, control: Control, t: f64, y: &State, h: f64) -> State {
+    /// The first Runge-Kutta stage at the current state.
+    fn first_stage(&self, control: Control) -> State {
+        let seg = self.segment_at(self.y[0]);
+        self.derivative(control, seg, self.time_s, &self.y)
+    }
+
+    /// One classical Runge-Kutta step of length `h` from (t, y), with the track segment
+    /// where it starts; `k1` is the first stage there (`first_stage`).
+    fn rk4(&self, control: Control, t: f64, y: &State, k1: &State, h: f64) -> State {
         let seg = self.segment_at(y[0]);
         let add = |a: &State, k: &State, c: f64| -> State {
             let mut out = *a;
@@ -859,8 +872,7 @@ impl<'a> TrainMotion<'a> {
             }
             out
         };
-        let k1 = self.derivative(control, seg, t, y);
-        let k2 = self.derivative(control, seg, t + h / 2.0, &add(y, &k1, h / 2.0));
+        let k2 = self.derivative(control, seg, t + h / 2.0, &add(y, k1, h / 2.0));
         let k3 = self.derivative(control, seg, t + h / 2.0, &add(y, &k2, h / 2.0));
         let k4 = self.derivative(control, seg, t + h, &add(y, &k3, h));
         let mut out = *y;
