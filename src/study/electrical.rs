@@ -714,15 +714,16 @@ fn envelope_chart(
 
 /// Time axis of the train plots: hours for long runs, seconds from the first sample for
 /// runs under an hour. Returns (label, origin s, seconds per unit).
-fn time_axis(rec: &SupplyRecord) -> (&'static str, f64, f64) {
+fn time_axis(rec: &SupplyRecord) -> (String, f64, f64) {
     let (t0, t1) = (
         rec.times_s.first().copied().unwrap_or(0.0),
         rec.times_s.last().copied().unwrap_or(0.0),
     );
     if t1 - t0 < 3600.0 {
-        ("time (s)", t0, 1.0)
+        let start = crate::model::TimeOfDay(t0.max(0.0).round() as u32);
+        (format!("time (s after {start})"), t0, 1.0)
     } else {
-        ("time (h)", 0.0, 3600.0)
+        ("time (h)".to_owned(), 0.0, 3600.0)
     }
 }
 
