@@ -1166,28 +1166,8 @@ impl Front {
 mod tests {
     use super::*;
     use crate::powerflow::linear::DenseLu;
+    use crate::powerflow::tests::Rng;
     use proptest::prelude::*;
-
-    /// xorshift64*.
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-        }
-        fn unit(&mut self) -> f64 {
-            (self.next() >> 11) as f64 / (1u64 << 53) as f64
-        }
-        fn range(&mut self, a: f64, b: f64) -> f64 {
-            a + (b - a) * self.unit()
-        }
-        fn below(&mut self, n: usize) -> usize {
-            (self.next() % n as u64) as usize
-        }
-    }
 
     /// Dense matrix (unknowns = nodes without the reference) of the stamps.
     fn dense_matrix(t: &Topology, g: &[f64], leak: f64) -> (Vec<usize>, Vec<Vec<f64>>) {
