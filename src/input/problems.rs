@@ -168,6 +168,16 @@ impl Problems {
         self.message_here(format!("{expected}, found {found}"));
     }
 
+    /// Records "`expected`, found \"id\"" at element `[i]` of the current path for every
+    /// `given[i]` that is not one of `known`.
+    pub fn unknown_ids(&mut self, given: &[String], known: &[&str], expected: impl Display) {
+        for (i, id) in given.iter().enumerate() {
+            if !known.contains(&id.as_str()) {
+                self.index(i, |p| p.error_here(format!("{id:?}"), &expected));
+            }
+        }
+    }
+
     /// Records `message` at member `name` unless `ok`. Returns `ok`.
     pub fn check(&mut self, ok: bool, name: &str, message: impl Into<String>) -> bool {
         if !ok {

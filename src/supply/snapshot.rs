@@ -68,16 +68,11 @@ impl SnapshotFile {
             Some(el) => {
                 let ids: Vec<&str> = el.element_ids().collect();
                 p.field("outages", |p| {
-                    for (i, o) in self.outages.iter().enumerate() {
-                        if !ids.contains(&o.as_str()) {
-                            p.index(i, |p| {
-                                p.error_here(
-                                    format!("{o:?}"),
-                                    "must be the id of an electrical element of the network",
-                                )
-                            });
-                        }
-                    }
+                    p.unknown_ids(
+                        &self.outages,
+                        &ids,
+                        "must be the id of an electrical element of the network",
+                    )
                 });
             }
         }

@@ -850,19 +850,14 @@ impl LoadedStudy {
                 .flat_map(|e| e.element_ids())
                 .collect();
             p.field("outages", |p| {
-                for (i, o) in s.outages.iter().enumerate() {
-                    if !ids.contains(&o.as_str()) {
-                        p.index(i, |p| {
-                            p.error_here(
-                                format!("{o:?}"),
-                                format!(
-                                    "must be the id of an electrical element of {}",
-                                    network.name
-                                ),
-                            )
-                        });
-                    }
-                }
+                p.unknown_ids(
+                    &s.outages,
+                    &ids,
+                    format!(
+                        "must be the id of an electrical element of {}",
+                        network.name
+                    ),
+                )
             });
             let services = timetable.services();
             let (start_s, end_s) = (s.start.seconds(), s.end.seconds());

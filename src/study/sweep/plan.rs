@@ -570,19 +570,11 @@ fn check_against_base(
                 .map(|x| x.id.as_str())
                 .collect();
             p.field("patterns", |p| {
-                for (i, id) in h.patterns.iter().enumerate() {
-                    if !ids.contains(&id.as_str()) {
-                        p.index(i, |p| {
-                            p.error_here(
-                                format!("{id:?}"),
-                                format!(
-                                    "must be a pattern id of the timetable ({})",
-                                    ids.join(", ")
-                                ),
-                            )
-                        });
-                    }
-                }
+                p.unknown_ids(
+                    &h.patterns,
+                    &ids,
+                    format!("must be a pattern id of the timetable ({})", ids.join(", ")),
+                );
             });
         });
         if headway_targets(s, base).is_empty() {
@@ -681,20 +673,15 @@ fn check_against_base(
                     p.index(i, |p| {
                         let ids: Vec<&str> = el.substations.iter().map(|s| s.id.as_str()).collect();
                         p.field("substations", |p| {
-                            for (k, id) in t.substations.iter().enumerate() {
-                                if !ids.contains(&id.as_str()) {
-                                    p.index(k, |p| {
-                                        p.error_here(
-                                            format!("{id:?}"),
-                                            format!(
-                                                "must be a substation id of {} ({})",
-                                                net.name,
-                                                ids.join(", ")
-                                            ),
-                                        )
-                                    });
-                                }
-                            }
+                            p.unknown_ids(
+                                &t.substations,
+                                &ids,
+                                format!(
+                                    "must be a substation id of {} ({})",
+                                    net.name,
+                                    ids.join(", ")
+                                ),
+                            )
                         });
                         let mut changed = net.clone();
                         let el = changed.electrical.as_mut().expect("checked above");
