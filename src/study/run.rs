@@ -149,20 +149,18 @@ pub fn run_loaded_study(
     let mut supply = match (&study.network.electrical, study.study.power_flow) {
         (Some(_), true) => {
             let system = SupplySystem::new(&study.network, &study.study.outages)?;
-            let services = study.timetable.services().len();
+            let services = study.timetable.services();
             let every = settings
                 .trajectory_interval_s
                 .map(|i| ((i / settings.step_s).round() as u64).max(1));
-            let traced: Vec<usize> = study
-                .timetable
-                .services()
+            let traced: Vec<usize> = services
                 .iter()
                 .enumerate()
                 .filter(|(_, s)| study.study.outputs.plot_services.contains(&s.id))
                 .map(|(k, _)| k)
                 .collect();
             Some(
-                ElectricalSupply::new(system, &stock, services)
+                ElectricalSupply::new(system, &stock, services.len())
                     .keep_train_samples(every)
                     .trace_services(&traced),
             )
