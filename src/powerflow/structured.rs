@@ -90,6 +90,9 @@ pub(crate) enum NeedPivoting {
     TooWide,
     /// A pivot failed the threshold test (or is zero / not finite).
     SmallPivot,
+    /// [`StructuredLu::solve_factored`]: no factorisation of the current analysis
+    /// succeeded (or the last one failed).
+    NotFactored,
 }
 
 /// Assembly of a two-terminal element into the front.
@@ -134,6 +137,16 @@ struct PairFactor {
     v: [f64; 2],
     w: [f64; 4],
     h: [f64; 4],
+}
+
+/// Forward-substitution data of a ladder pair (for [`StructuredLu::solve_factored`]):
+/// the inverse of its 2x2 block `mi` = (i11, i12, i22), its coupling `s` to the A
+/// junctions and the conductors `gn` to the next pair (or B).
+#[derive(Debug, Clone, Copy, Default)]
+struct PairRhs {
+    mi: [f64; 3],
+    s: [f64; 4],
+    gn: [f64; 2],
 }
 
 /// Structured sparse LU: cached analysis and numeric workspaces.
@@ -194,10 +207,37 @@ pub(crate) struct StructuredLu {
     /// Upper factor of the scalar steps (pivot row over its fill neighbours), laid out
     /// like `nbr_*`.
     upper: Vec<f64>,
+    /// Lower factor of the scalar steps (pivot column over the pivot), like `upper`.
+    lower: Vec<f64>,
     inv_piv: Vec<f64>,
     pair_factors: Vec<PairFactor>,
+    pair_rhs: Vec<PairRhs>,
+    /// The factors hold a successful factorisation of the current analysis.
+    factored: bool,
     /// Statistics: analyses performed (not cached).
     pub analyses: u64,
+}
+
+/// The analysis of a [`StructuredLu`], borrowed field by field.
+macro_rules! analysis {
+    ($lu:expr) => {
+        Analysis {
+            items: &$lu.items,
+            var: &$lu.var,
+            piv: &$lu.piv,
+            nbr_off: &$lu.nbr_off,
+            nbr_slot: &$lu.nbr_slot,
+            nbr_var: &$lu.nbr_var,
+            asm_off: &$lu.asm_off,
+            asm: &$lu.asm,
+            cpl_off: &$lu.cpl_off,
+            cpl: &$lu.cpl,
+            ladders: &$lu.ladders,
+            ladder_slots: &$lu.ladder_slots,
+            pairs: &$lu.pairs,
+            reference: $lu.key.reference,
+        }
+    };
 }
 
 impl StructuredLu {
@@ -207,6 +247,7 @@ impl StructuredLu {
         if !(self.analysed && self.key == *topo) {
             self.key.clone_from(topo);
             self.analysed = true;
+            self.factored = false;
             self.analyses += 1;
             let key = std::mem::take(&mut self.key);
             self.too_wide = self.analyse_uncached(&key).is_err();
@@ -252,9 +293,11 @@ impl StructuredLu {
         }
         let nf = self.nbr_slot.len();
         self.upper.resize(nf, 0.0);
+        self.lower.resize(nf, 0.0);
         self.inv_piv.resize(self.var.len(), 0.0);
         self.pair_factors
             .resize(self.pairs.len(), PairFactor::default());
+        self.pair_rhs.resize(self.pairs.len(), PairRhs::default());
         // The front is all zeros between factorisations (each pivot clears its row and
         // column, a failed factorisation clears everything).
         self.front.resize(STRIDE, [0.0; STRIDE]);
@@ -810,6 +853,7 @@ impl StructuredLu {
         leak: f64,
         b: &mut [f64],
     ) -> Result<(), NeedPivoting> {
+        self.factored = false;
         if self.too_wide || !self.analysed {
             return Err(NeedPivoting::TooWide);
         }
@@ -818,36 +862,61 @@ impl StructuredLu {
             self.front[t][i] = 0.0;
             self.front[i][t] = 0.0;
         }
-        let an = Analysis {
-            items: &self.items,
-            var: &self.var,
-            piv: &self.piv,
-            nbr_off: &self.nbr_off,
-            nbr_slot: &self.nbr_slot,
-            nbr_var: &self.nbr_var,
-            asm_off: &self.asm_off,
-            asm: &self.asm,
-            cpl_off: &self.cpl_off,
-            cpl: &self.cpl,
-            ladders: &self.ladders,
-            ladder_slots: &self.ladder_slots,
-            pairs: &self.pairs,
-            reference: self.key.reference,
-        };
+        let an = analysis!(self);
         let r = factor_solve(
             &an,
             g,
             leak,
             &mut self.front,
-            &mut self.upper,
-            &mut self.inv_piv,
-            &mut self.pair_factors,
+            Factors {
+                upper: &mut self.upper,
+                lower: &mut self.lower,
+                inv_piv: &mut self.inv_piv,
+                pf: &mut self.pair_factors,
+                pr: &mut self.pair_rhs,
+            },
             b,
         );
         if r.is_err() {
             self.front.fill([0.0; STRIDE]);
         }
+        self.factored = r.is_ok();
         r
+    }
+
+    /// Solves `J x = b` in place with the factors of the last successful
+    /// [`Self::factor_solve`] (same conventions: `b` indexed by node, its reference entry
+    /// zero and left untouched). Fails with [`NeedPivoting::NotFactored`] when there is none for the
+    /// current analysis (never factored, the last factorisation failed, or re-analysed).
+    // For chord-Newton steps in solver.rs (not wired in yet).
+    #[cfg_attr(not(test), allow(dead_code))]
+    pub fn solve_factored(&mut self, b: &mut [f64]) -> Result<(), NeedPivoting> {
+        if !self.factored || self.too_wide || !self.analysed {
+            return Err(NeedPivoting::NotFactored);
+        }
+        let an = analysis!(self);
+        for &item in an.items {
+            if item & LADDER != 0 {
+                let l = &an.ladders[(item & !LADDER) as usize];
+                ladder_rhs_forward(
+                    l,
+                    an.pairs,
+                    an.reference,
+                    &self.pair_rhs,
+                    &mut self.pair_factors,
+                    b,
+                );
+            } else {
+                let k = item as usize;
+                let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
+                let y = b[an.var[k] as usize];
+                for (l, &x) in self.lower[n0..n1].iter().zip(&an.nbr_var[n0..n1]) {
+                    b[x as usize] -= l * y;
+                }
+            }
+        }
+        backward(&an, &self.upper, &self.inv_piv, &self.pair_factors, b);
+        Ok(())
     }
 }
 
@@ -869,22 +938,27 @@ struct Analysis<'a> {
     reference: usize,
 }
 
+/// The numeric factors, written by the factorisation.
+struct Factors<'a> {
+    upper: &'a mut [f64],
+    lower: &'a mut [f64],
+    inv_piv: &'a mut [f64],
+    pf: &'a mut [PairFactor],
+    pr: &'a mut [PairRhs],
+}
+
 /// Numeric factorisation with forward substitution, then backward substitution (free
 /// functions over slices, so that the compiler knows the front does not alias the
 /// analysis).
-#[allow(clippy::too_many_arguments)]
 fn factor_solve(
     an: &Analysis,
     g: &[f64],
     leak: f64,
     f: &mut [[f64; STRIDE]],
-    upper: &mut [f64],
-    inv_piv: &mut [f64],
-    pf: &mut [PairFactor],
+    fa: Factors,
     b: &mut [f64],
 ) -> Result<(), NeedPivoting> {
     let f: &mut Front64 = (&mut f[..STRIDE]).try_into().expect("front of STRIDE rows");
-    let mut lcol = [0.0f64; CAP];
     for &item in an.items {
         if item & LADDER != 0 {
             let li = (item & !LADDER) as usize;
@@ -897,13 +971,42 @@ fn factor_solve(
                 g,
                 leak,
                 f,
-                pf,
+                fa.pf,
+                fa.pr,
                 b,
             )?;
         } else {
-            scalar_forward(an, item as usize, &mut lcol, g, leak, f, upper, inv_piv, b)?;
+            let k = item as usize;
+            assemble(an, k, g, f);
+            let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
+            let step = Step {
+                p: sl(an.piv[k]),
+                piv_var: an.var[k] as usize,
+                slots: &an.nbr_slot[n0..n1],
+                vars: &an.nbr_var[n0..n1],
+            };
+            let (lo, up) = (&mut fa.lower[n0..n1], &mut fa.upper[n0..n1]);
+            fa.inv_piv[k] = match n1 - n0 {
+                1 => eliminate::<1>(&step, leak, f, lo, up, b),
+                2 => eliminate::<2>(&step, leak, f, lo, up, b),
+                3 => eliminate::<3>(&step, leak, f, lo, up, b),
+                4 => eliminate::<4>(&step, leak, f, lo, up, b),
+                5 => eliminate::<5>(&step, leak, f, lo, up, b),
+                6 => eliminate::<6>(&step, leak, f, lo, up, b),
+                7 => eliminate::<7>(&step, leak, f, lo, up, b),
+                8 => eliminate::<8>(&step, leak, f, lo, up, b),
+                9 => eliminate::<9>(&step, leak, f, lo, up, b),
+                10 => eliminate::<10>(&step, leak, f, lo, up, b),
+                _ => eliminate_any(&step, leak, f, lo, up, b),
+            }?;
         }
     }
+    backward(an, fa.upper, fa.inv_piv, fa.pf, b);
+    Ok(())
+}
+
+/// Backward substitution of the whole system, in reverse elimination order.
+fn backward(an: &Analysis, upper: &[f64], inv_piv: &[f64], pf: &[PairFactor], b: &mut [f64]) {
     for &item in an.items.iter().rev() {
         if item & LADDER != 0 {
             let l = &an.ladders[(item & !LADDER) as usize];
@@ -911,31 +1014,38 @@ fn factor_solve(
         } else {
             let k = item as usize;
             let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
-            let mut s = b[an.var[k] as usize];
-            for (u, &x) in upper[n0..n1].iter().zip(&an.nbr_var[n0..n1]) {
-                s -= u * b[x as usize];
-            }
+            let (u, x) = (&upper[n0..n1], &an.nbr_var[n0..n1]);
+            let s = b[an.var[k] as usize];
+            let s = match n1 - n0 {
+                0 => s,
+                1 => dot_sub::<1>(s, u, x, b),
+                2 => dot_sub::<2>(s, u, x, b),
+                3 => dot_sub::<3>(s, u, x, b),
+                4 => dot_sub::<4>(s, u, x, b),
+                5 => dot_sub::<5>(s, u, x, b),
+                6 => dot_sub::<6>(s, u, x, b),
+                7 => dot_sub::<7>(s, u, x, b),
+                8 => dot_sub::<8>(s, u, x, b),
+                _ => u.iter().zip(x).fold(s, |s, (u, &x)| s - u * b[x as usize]),
+            };
             b[an.var[k] as usize] = s * inv_piv[k];
         }
     }
-    Ok(())
 }
 
-/// Scalar step `k`: assembles its elements into the front, eliminates its pivot
-/// (forward substitution included).
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn scalar_forward(
-    an: &Analysis,
-    k: usize,
-    lcol: &mut [f64; CAP],
-    g: &[f64],
-    leak: f64,
-    f: &mut Front64,
-    upper: &mut [f64],
-    inv_piv: &mut [f64],
-    b: &mut [f64],
-) -> Result<(), NeedPivoting> {
+/// `s - sum u[i] b[x[i]]` (in order) for exactly `D` terms.
+#[inline(always)]
+fn dot_sub<const D: usize>(mut s: f64, u: &[f64], x: &[u32], b: &[f64]) -> f64 {
+    let (u, x): (&[f64; D], &[u32; D]) = (u.try_into().unwrap(), x.try_into().unwrap());
+    for i in 0..D {
+        s -= u[i] * b[x[i] as usize];
+    }
+    s
+}
+
+/// Assembles the elements of scalar step `k` into the front.
+#[inline(always)]
+fn assemble(an: &Analysis, k: usize, g: &[f64], f: &mut Front64) {
     for a in &an.asm[an.asm_off[k] as usize..an.asm_off[k + 1] as usize] {
         let gv = g[a.g as usize];
         let (sa, sb) = (sl(a.sa), sl(a.sb));
@@ -952,16 +1062,77 @@ fn scalar_forward(
         f[in_][op] -= gv;
         f[in_][on] += gv;
     }
-    let p = sl(an.piv[k]);
+}
+
+/// A scalar pivot: its front slot, its node, the slots and nodes of its fill neighbours.
+struct Step<'a> {
+    p: usize,
+    piv_var: usize,
+    slots: &'a [u8],
+    vars: &'a [u32],
+}
+
+/// Eliminates the pivot of `st` with exactly `D` fill neighbours (unrolled): takes its
+/// row (`up`) and column scaled by the inverse pivot (`lo`) out of the front, applies
+/// the forward substitution to `b` and the rank-one Schur update to the front. Returns
+/// the inverse pivot.
+#[inline(always)]
+fn eliminate<const D: usize>(
+    st: &Step,
+    leak: f64,
+    f: &mut Front64,
+    lo: &mut [f64],
+    up: &mut [f64],
+    b: &mut [f64],
+) -> Result<f64, NeedPivoting> {
+    let slots: &[u8; D] = st.slots.try_into().unwrap();
+    let vars: &[u32; D] = st.vars.try_into().unwrap();
+    let (lo, up): (&mut [f64; D], &mut [f64; D]) = (lo.try_into().unwrap(), up.try_into().unwrap());
+    let s: [usize; D] = std::array::from_fn(|i| sl(slots[i]));
+    let p = st.p;
     let piv = f[p][p] + leak;
     f[p][p] = 0.0;
-    let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
-    let slots = &an.nbr_slot[n0..n1];
-    let vars = &an.nbr_var[n0..n1];
-    let lcol = &mut lcol[..slots.len()];
-    let urow = &mut upper[n0..n1];
+    let (mut l, mut u) = ([0.0f64; D], [0.0f64; D]);
     let (mut lsum, mut usum) = (0.0f64, 0.0f64);
-    for ((&s, lc), ur) in slots.iter().zip(lcol.iter_mut()).zip(urow.iter_mut()) {
+    for i in 0..D {
+        l[i] = f[s[i]][p];
+        u[i] = f[p][s[i]];
+        f[s[i]][p] = 0.0;
+        f[p][s[i]] = 0.0;
+        lsum += l[i].abs();
+        usum += u[i].abs();
+    }
+    let inv = pivot_inverse(piv, lsum, usum)?;
+    let y = b[st.piv_var];
+    *up = u;
+    for i in 0..D {
+        l[i] *= inv;
+        b[vars[i] as usize] -= l[i] * y;
+    }
+    *lo = l;
+    for j in 0..D {
+        let row = &mut f[s[j]];
+        for i in 0..D {
+            row[s[i]] -= l[j] * u[i];
+        }
+    }
+    Ok(inv)
+}
+
+/// [`eliminate`] for any number of fill neighbours.
+fn eliminate_any(
+    st: &Step,
+    leak: f64,
+    f: &mut Front64,
+    lo: &mut [f64],
+    up: &mut [f64],
+    b: &mut [f64],
+) -> Result<f64, NeedPivoting> {
+    let p = st.p;
+    let piv = f[p][p] + leak;
+    f[p][p] = 0.0;
+    let (mut lsum, mut usum) = (0.0f64, 0.0f64);
+    for ((&s, lc), ur) in st.slots.iter().zip(lo.iter_mut()).zip(up.iter_mut()) {
         let s = sl(s);
         *lc = f[s][p];
         *ur = f[p][s];
@@ -970,26 +1141,30 @@ fn scalar_forward(
         lsum += lc.abs();
         usum += ur.abs();
     }
-    // Against the sums of the magnitudes of the pivot's column and row (stricter than
-    // against their largest entries); written so that NaN fails.
-    if !(piv.abs() > PIVOT_THRESHOLD * lsum.max(usum) && piv.abs() <= f64::MAX) {
-        return Err(NeedPivoting::SmallPivot);
-    }
-    let inv = 1.0 / piv;
-    inv_piv[k] = inv;
-    // Forward substitution of this pivot, then the Schur update of the front.
-    let y = b[an.var[k] as usize];
-    for (l, &x) in lcol.iter_mut().zip(vars) {
+    let inv = pivot_inverse(piv, lsum, usum)?;
+    let y = b[st.piv_var];
+    for (l, &x) in lo.iter_mut().zip(st.vars) {
         *l *= inv;
         b[x as usize] -= *l * y;
     }
-    for (&sj, &l) in slots.iter().zip(lcol.iter()) {
+    for (&sj, &l) in st.slots.iter().zip(lo.iter()) {
         let row = &mut f[sl(sj)];
-        for (&si, &u) in slots.iter().zip(urow.iter()) {
+        for (&si, &u) in st.slots.iter().zip(up.iter()) {
             row[sl(si)] -= l * u;
         }
     }
-    Ok(())
+    Ok(inv)
+}
+
+/// The inverse of a scalar pivot that passes the threshold test against the sums of
+/// the magnitudes of its column and row (stricter than against their largest entries;
+/// written so that NaN fails).
+#[inline(always)]
+fn pivot_inverse(piv: f64, lsum: f64, usum: f64) -> Result<f64, NeedPivoting> {
+    if !(piv.abs() > PIVOT_THRESHOLD * lsum.max(usum) && piv.abs() <= f64::MAX) {
+        return Err(NeedPivoting::SmallPivot);
+    }
+    Ok(1.0 / piv)
 }
 
 /// Eliminates a ladder by a sweep from its A end: each pair's 2x2 block (contact,
@@ -1009,12 +1184,14 @@ fn ladder_forward(
     leak: f64,
     f: &mut Front64,
     pf: &mut [PairFactor],
+    pr: &mut [PairRhs],
     b: &mut [f64],
 ) -> Result<(), NeedPivoting> {
     let p0 = l.p0 as usize;
     let n = l.n as usize;
     let pairs = &pairs[p0..p0 + n];
     let pf = &mut pf[p0..p0 + n];
+    let pr = &mut pr[p0..p0 + n];
     // Conductors into pair 0 from A.
     let (mut gc, mut gr) = (g[pairs[0].gc as usize], g[pairs[0].gr as usize]);
     // A block (symmetric: q11, q12, q22) starts with the conductors' own stamps.
@@ -1063,6 +1240,11 @@ fn ladder_forward(
         qa2 -= s12 * v[0] + s22 * v[1];
         let h = [i11 * ngc, i12 * ngr, i12 * ngc, i22 * ngr];
         pf[k] = PairFactor { v, w, h };
+        pr[k] = PairRhs {
+            mi: [i11, i12, i22],
+            s: [s11, s12, s21, s22],
+            gn: [ngc, ngr],
+        };
         // Next pair (or B): S' = G W, fill G M^-1 G, rhs G v.
         (s11, s12, s21, s22) = (ngc * w[0], ngc * w[1], ngr * w[2], ngr * w[3]);
         (f11, f12, f22) = (ngc * h[0], ngc * h[1], ngr * h[3]);
@@ -1103,6 +1285,41 @@ fn ladder_forward(
     add(l.ends[2], bi1);
     add(l.ends[3], bi2);
     Ok(())
+}
+
+/// Forward substitution of a ladder with its stored factors (the right-hand-side part
+/// of [`ladder_forward`]): each pair's `v`, and the increments of its end junctions.
+fn ladder_rhs_forward(
+    l: &Ladder,
+    pairs: &[Pair],
+    reference: usize,
+    pr: &[PairRhs],
+    pf: &mut [PairFactor],
+    b: &mut [f64],
+) {
+    let p0 = l.p0 as usize;
+    let n = l.n as usize;
+    let (pairs, pr, pf) = (&pairs[p0..p0 + n], &pr[p0..p0 + n], &mut pf[p0..p0 + n]);
+    let (mut qa1, mut qa2, mut bi1, mut bi2) = (0.0, 0.0, 0.0, 0.0);
+    for ((pk, q), fk) in pairs.iter().zip(pr).zip(pf) {
+        let [i11, i12, i22] = q.mi;
+        let [s11, s12, s21, s22] = q.s;
+        let (b1, b2) = (b[pk.nodes[0] as usize] + bi1, b[pk.nodes[1] as usize] + bi2);
+        let v = [i11 * b1 + i12 * b2, i12 * b1 + i22 * b2];
+        qa1 -= s11 * v[0] + s21 * v[1];
+        qa2 -= s12 * v[0] + s22 * v[1];
+        fk.v = v;
+        (bi1, bi2) = (q.gn[0] * v[0], q.gn[1] * v[1]);
+    }
+    let mut add = |x: u32, v: f64| {
+        if x as usize != reference {
+            b[x as usize] += v;
+        }
+    };
+    add(l.ends[0], qa1);
+    add(l.ends[1], qa2);
+    add(l.ends[2], bi1);
+    add(l.ends[3], bi2);
 }
 
 /// Back substitution of a ladder, from the B end, once its end junctions are solved.
@@ -1327,6 +1544,169 @@ mod tests {
         }
         let rhs = (0..n).map(|_| r.range(-1e3, 1e3)).collect();
         (t, g, rhs)
+    }
+
+    /// Factors a system with one right-hand side and solves a second one (and the first
+    /// again) with the stored factors: both match the factorisation's own solution of
+    /// that right-hand side, up to rounding, and hence the dense LU (checked by
+    /// `check_against_dense`). False when the structured LU asked for pivoting.
+    fn check_solve_factored(t: &Topology, g: &[f64], leak: f64, rhs: &[f64], seed: u64) -> bool {
+        if !check_against_dense(t, g, leak, rhs) {
+            return false;
+        }
+        let mut r = Rng(seed.rotate_left(17) | 1);
+        let rhs2: Vec<f64> = (0..t.node_count).map(|_| r.range(-1e3, 1e3)).collect();
+        let mut lu = StructuredLu::default();
+        lu.analyse(t).unwrap();
+        let mut x = rhs.to_vec();
+        x[t.reference] = 0.0;
+        lu.factor_solve(g, leak, &mut x).unwrap();
+        let mut y = rhs2.clone();
+        y[t.reference] = 0.0;
+        lu.solve_factored(&mut y).unwrap();
+        assert_eq!(y[t.reference], 0.0);
+        // A fresh factorisation with rhs2 gives the same solution.
+        let mut lu2 = StructuredLu::default();
+        lu2.analyse(t).unwrap();
+        let mut z = rhs2.clone();
+        z[t.reference] = 0.0;
+        lu2.factor_solve(g, leak, &mut z).unwrap();
+        let zmax = z.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        for i in (0..t.node_count).filter(|&i| i != t.reference) {
+            assert!((y[i] - z[i]).abs() <= 1e-12 * zmax, "{} vs {}", y[i], z[i]);
+        }
+        // And the first rhs again.
+        let mut w = rhs.to_vec();
+        w[t.reference] = 0.0;
+        lu.solve_factored(&mut w).unwrap();
+        let xmax = x.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        for i in 0..t.node_count {
+            assert!((w[i] - x[i]).abs() <= 1e-12 * xmax, "{} vs {}", w[i], x[i]);
+        }
+        true
+    }
+
+    /// `check_against_dense` of the second right-hand side too, through `solve_factored`
+    /// compared with the dense LU directly.
+    fn check_solve_factored_dense(t: &Topology, g: &[f64], leak: f64, rhs2: &[f64]) {
+        let mut lu = StructuredLu::default();
+        lu.analyse(t).unwrap();
+        let mut x: Vec<f64> = rhs2.iter().map(|v| v * 0.5 - 1.0).collect();
+        x[t.reference] = 0.0;
+        if lu.factor_solve(g, leak, &mut x).is_err() {
+            assert_eq!(lu.solve_factored(&mut x), Err(NeedPivoting::NotFactored));
+            return;
+        }
+        let mut y = rhs2.to_vec();
+        y[t.reference] = 0.0;
+        lu.solve_factored(&mut y).unwrap();
+        let (unk, a) = dense_matrix(t, g, leak);
+        let m = a.len();
+        let mut d = DenseLu::default();
+        d.set_size(m);
+        let mut vals = vec![0.0; d.value_len()];
+        for r in 0..m {
+            for c in 0..m {
+                vals[d.slot(r, c)] = a[r][c];
+            }
+        }
+        let mut yd: Vec<f64> = (0..t.node_count)
+            .filter(|&i| i != t.reference)
+            .map(|i| rhs2[i])
+            .collect();
+        // Residual of the stored-factor solution, and the dense solution.
+        let ymax = y.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        let (mut res, mut scale) = (0.0f64, 0.0f64);
+        for i in 0..t.node_count {
+            if unk[i] == usize::MAX {
+                continue;
+            }
+            let (mut s, mut row) = (-rhs2[i], 0.0);
+            for j in 0..t.node_count {
+                if unk[j] != usize::MAX {
+                    s += a[unk[i]][unk[j]] * y[j];
+                    row += a[unk[i]][unk[j]].abs();
+                }
+            }
+            res = res.max(s.abs());
+            scale = scale.max(row * ymax + rhs2[i].abs());
+        }
+        assert!(res <= 1e-9 * scale, "residual {res} vs scale {scale}");
+        if d.solve(&vals, &mut yd).is_ok() {
+            let dmax = yd.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+            for i in 0..t.node_count {
+                if unk[i] != usize::MAX {
+                    let (p, q) = (y[i], yd[unk[i]]);
+                    assert!(
+                        (p - q).abs() <= 1e-6 * dmax.max(1e-300) + 1e-9 * scale,
+                        "{p} vs {q}"
+                    );
+                }
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Solving with the stored factors of a random meshed system matches a fresh
+        /// factorisation and the dense LU.
+        #[test]
+        fn solve_factored_matches_on_random_systems(seed in any::<u64>()) {
+            let (t, g, rhs) = random_system(seed);
+            let mut r = Rng(seed ^ 0x9e37_79b9_7f4a_7c15 | 1);
+            let rhs2: Vec<f64> = (0..t.node_count).map(|_| r.range(-1e3, 1e3)).collect();
+            check_solve_factored(&t, &g, 1e-8, &rhs, seed);
+            check_solve_factored_dense(&t, &g, 1e-8, &rhs2);
+        }
+
+        /// The same on random lines (ladder sweeps).
+        #[test]
+        fn solve_factored_matches_on_lines(seed in any::<u64>()) {
+            let (t, g, rhs) = random_line_system(seed);
+            let mut r = Rng(seed ^ 0x9e37_79b9_7f4a_7c15 | 1);
+            let rhs2: Vec<f64> = (0..t.node_count).map(|_| r.range(-1e3, 1e3)).collect();
+            check_solve_factored(&t, &g, 1e-8, &rhs, seed);
+            check_solve_factored_dense(&t, &g, 1e-8, &rhs2);
+        }
+    }
+
+    /// Without a valid factorisation of the current analysis there is nothing to solve
+    /// with: before any, after a failed one, after a re-analysis.
+    #[test]
+    fn solve_factored_needs_factors() {
+        let t = Topology {
+            node_count: 3,
+            reference: 0,
+            two: vec![[1, 2], [1, 0], [2, 0]],
+            coupling: vec![],
+            branches: 1,
+            free: (1, 3),
+        };
+        let mut lu = StructuredLu::default();
+        lu.analyse(&t).unwrap();
+        let mut b = vec![0.0, 1.0, 2.0];
+        assert_eq!(lu.solve_factored(&mut b), Err(NeedPivoting::NotFactored));
+        lu.factor_solve(&[1.0, 1.0, 1.0], 0.0, &mut b).unwrap();
+        let mut c = vec![0.0, 1.0, 2.0];
+        lu.solve_factored(&mut c).unwrap();
+        assert!((c[1] - 4.0 / 3.0).abs() < 1e-14 && (c[2] - 5.0 / 3.0).abs() < 1e-14);
+        // Unchanged topology: the factors stay valid.
+        lu.analyse(&t).unwrap();
+        lu.solve_factored(&mut c).unwrap();
+        // A failed factorisation (zero pivot) invalidates them.
+        assert_eq!(
+            lu.factor_solve(&[1.0, -1.0, -1.0], 0.0, &mut b),
+            Err(NeedPivoting::SmallPivot)
+        );
+        assert_eq!(lu.solve_factored(&mut c), Err(NeedPivoting::NotFactored));
+        lu.factor_solve(&[1.0, 1.0, 1.0], 0.0, &mut b).unwrap();
+        lu.solve_factored(&mut c).unwrap();
+        // So does a new analysis.
+        let mut t2 = t.clone();
+        t2.two.swap(1, 2);
+        lu.analyse(&t2).unwrap();
+        assert_eq!(lu.solve_factored(&mut c), Err(NeedPivoting::NotFactored));
     }
 
     proptest! {
