@@ -137,6 +137,8 @@ struct Scenario {
     /// Structured analyses over the sequence (steps whose element pattern changed).
     analyses: u64,
     fallbacks: usize,
+    /// Newton steps over the sequence: (with a factorisation, chord steps).
+    newton_steps: (u64, u64),
     /// Structured factor shape of the last step.
     shape: StructuredShape,
 }
@@ -157,6 +159,7 @@ impl Scenario {
             steps,
             solutions,
             analyses: solver.structured_analyses(),
+            newton_steps: solver.newton_steps(),
             fallbacks: solver.linear_fallbacks(),
             shape: solver.structured_shape(),
         }
@@ -269,11 +272,14 @@ fn main() {
         let s = &sc.solutions[STEPS - 1];
         eprintln!(
             "{l} km, {n} trains: {} nodes, {:?} LU, mean Newton iterations {it:.2} \
-             (all attempts {tot:.2}), collapse steps {collapse}/{STEPS}, \
+             (all attempts {tot:.2}; per step {:.2} factorisations, {:.2} chord steps), \
+             collapse steps {collapse}/{STEPS}, \
              pattern analyses {}/{STEPS}, pivoting fallbacks {}, ladder unknowns {}, \
              factor entries per unknown {:.2} (max fill degree {})",
             s.node_voltages_v.len(),
             s.linear_solver,
+            sc.newton_steps.0 as f64 / STEPS as f64,
+            sc.newton_steps.1 as f64 / STEPS as f64,
             sc.analyses,
             sc.fallbacks,
             sc.shape.ladder_unknowns,

@@ -33,6 +33,12 @@
 //! - a leakage conductance from every node to the reference keeps the network regular
 //!   when it floats (every substation blocked).
 //!
+//! Cost: near the solution, once the update is small and no device changes piece, a
+//! step reuses the factors of the last Jacobian (a chord step, `chord_steps`): it costs
+//! a forward and backward substitution instead of a factorisation, and on the warm-
+//! started steps of a simulation it replaces the confirming Newton step that the KCL
+//! test would otherwise need.
+//!
 //! Voltage collapse (domain.md section 3: scale the demands until a solution exists):
 //! if every direct attempt fails, all motoring demands get a common scale factor,
 //! raised from 0 by continuation, each step warm-started from the last feasible scale
@@ -73,6 +79,19 @@ pub struct SolverParameters {
     pub contraction_estimate: bool,
     /// Largest contraction ratio for which the estimate is used.
     pub contraction_estimate_max_q: f64,
+    /// Chord steps: near the solution, solve with the factors of the last Jacobian
+    /// instead of factoring a new one (simplified Newton; Kelley, *Iterative Methods
+    /// for Linear and Nonlinear Equations*, 1995, section 5.4). Allowed while every step
+    /// since that factorisation was full with no device changing piece, their sum of
+    /// `max |dV|` stays below `chord_max_drift_rel` times the reference voltage, and
+    /// each chord step contracts by at most `contraction_estimate_max_q`. The
+    /// convergence tests are the same as for Newton steps.
+    pub chord_steps: bool,
+    /// Largest summed update since the last factorisation for a chord step (relative
+    /// to the reference voltage). Default 3e-3 (5 V at 1650 V): on the reference
+    /// study's peak hours 1e-3, 3e-3 and 1e-2 cost the same within 0.3 % of the
+    /// instructions (fewer factorisations against more chord steps).
+    pub chord_max_drift_rel: f64,
     /// Line search always on from this (1-based) iteration.
     pub line_search_from_iteration: usize,
     /// Line search also on when `max |dV|` exceeds this times the reference voltage.
@@ -126,6 +145,8 @@ impl Default for SolverParameters {
             kcl_tolerance_a: 1e-7,
             contraction_estimate: true,
             contraction_estimate_max_q: 0.1,
+            chord_steps: true,
+            chord_max_drift_rel: 3e-3,
             line_search_from_iteration: 4,
             line_search_large_step_rel: 0.1,
             line_search_armijo: 1e-4,
@@ -487,6 +508,21 @@ impl Linear {
         }
     }
 
+    /// Solves `J x = b` in place with the factors of the last solve (a chord step);
+    /// fails when there are none to reuse (then `b` is unspecified). Only the
+    /// structured LU keeps its factors.
+    fn solve_factored(&mut self, b: &mut [f64]) -> Result<(), Singular> {
+        if self.last_used != LinearSolverKind::Structured {
+            return Err(Singular);
+        }
+        self.structured.solve_factored(b).map_err(|_| Singular)?;
+        if b.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(Singular)
+        }
+    }
+
     fn pivoted_unknowns(&self) -> usize {
         let t = &self.topo;
         t.node_count - usize::from(t.reference < t.node_count)
@@ -724,6 +760,9 @@ struct NewtonState {
     other: Vec<Piece>,
     /// Iterations of the last attempt (successful or not).
     last_iterations: usize,
+    /// Statistics: Newton steps with a new factorisation, chord steps.
+    factored_steps: u64,
+    chord_steps: u64,
 }
 
 impl NewtonState {
@@ -757,6 +796,68 @@ impl NewtonState {
         alpha
     }
 
+    /// `d = -f` (0 at the reference `r`): the right-hand side of the Newton system.
+    fn newton_rhs(&mut self, r: usize) {
+        self.d.clear();
+        self.d.extend(self.cur.f.iter().map(|&f| -f));
+        self.d[r] = 0.0;
+    }
+
+    /// Device slopes of the Jacobian at the current iterate (anti-chatter means and
+    /// secant conductances applied) into `lin`.
+    fn set_jacobian(&self, prob: &Problem, lin: &mut Linear, secant: bool) {
+        let p = prob.params;
+        let ndev = prob.subs.len() + prob.tms.len() + prob.convs.len();
+        let nc0 = prob.subs.len() + prob.tms.len();
+        for k in 0..ndev {
+            let pt = self.cur.pts[k];
+            let mut g = pt.g;
+            if self.switches[k] > p.max_switches_before_relax && self.other[k] != pt.piece {
+                let (a, b) = prob.dev_nodes(k);
+                let u = self.cur.v[a] - self.cur.v[b];
+                let g2 = prob.piece_slope(k, self.other[k], u);
+                if g2.is_finite() {
+                    g = 0.5 * (g + g2);
+                }
+            }
+            if secant && g < 0.0 {
+                // Secant conductance i/u of a constant-power sink instead of its
+                // negative tangent (current-injection style; keeps J an M-matrix).
+                let (a, b) = prob.dev_nodes(k);
+                let u = self.cur.v[a] - self.cur.v[b];
+                g = if u > 0.0 { (pt.i / u).max(0.0) } else { 0.0 };
+            }
+            lin.set_device(k, g);
+        }
+        for (c, ci) in self.cur.cin.iter().enumerate() {
+            let mut g_in = ci.g_in;
+            if secant && g_in < 0.0 {
+                let (a, b) = (
+                    prob.net.converters[c].input_pos_node,
+                    prob.net.converters[c].input_neg_node,
+                );
+                let u = self.cur.v[a] - self.cur.v[b];
+                g_in = if u > 0.0 { (ci.i / u).max(0.0) } else { 0.0 };
+            }
+            lin.set_conv_in(c, g_in);
+            // Coupling, averaged like the output slope for a chattering converter
+            // (the efficiency factor switches at V_set).
+            let k = nc0 + c;
+            let mut g_x = ci.g_x;
+            let piece = self.cur.pts[k].piece;
+            if self.switches[k] > p.max_switches_before_relax && self.other[k] != piece {
+                let cv = &prob.net.converters[c];
+                let uo = self.cur.v[cv.output_pos_node] - self.cur.v[cv.output_neg_node];
+                let ui = self.cur.v[cv.input_pos_node] - self.cur.v[cv.input_neg_node];
+                let g2 = prob.convs[c].input_power(self.other[k], uo).1 / ui;
+                if g2.is_finite() {
+                    g_x = 0.5 * (g_x + g2);
+                }
+            }
+            lin.set_coupling(c, g_x);
+        }
+    }
+
     /// Newton-Raphson from `start` (full node vector). On success `self.cur` holds the
     /// accepted solution; returns the iteration count.
     fn run(
@@ -768,7 +869,6 @@ impl NewtonState {
     ) -> Result<usize, Fail> {
         let p = prob.params;
         let ndev = prob.subs.len() + prob.tms.len() + prob.convs.len();
-        let nc0 = prob.subs.len() + prob.tms.len();
         self.cur.v.clear();
         self.cur.v.extend_from_slice(start);
         self.cur.v[prob.net.reference_node] = 0.0;
@@ -785,61 +885,25 @@ impl NewtonState {
         let mut box_hits = 0;
         // Raw update of the previous iteration when it was a full step (else infinite).
         let mut prev_full_raw = f64::INFINITY;
+        // Summed raw updates since the last factorisation while a chord step may follow
+        // (see `SolverParameters::chord_steps`).
+        let mut chord_drift: Option<f64> = None;
+        let r = prob.net.reference_node;
         for it in 1..=p.max_iterations {
             self.last_iterations = it;
-            // Jacobian at the current iterate.
-            for k in 0..ndev {
-                let pt = self.cur.pts[k];
-                let mut g = pt.g;
-                if self.switches[k] > p.max_switches_before_relax && self.other[k] != pt.piece {
-                    let (a, b) = prob.dev_nodes(k);
-                    let u = self.cur.v[a] - self.cur.v[b];
-                    let g2 = prob.piece_slope(k, self.other[k], u);
-                    if g2.is_finite() {
-                        g = 0.5 * (g + g2);
-                    }
-                }
-                if secant && g < 0.0 {
-                    // Secant conductance i/u of a constant-power sink instead of its
-                    // negative tangent (current-injection style; keeps J an M-matrix).
-                    let (a, b) = prob.dev_nodes(k);
-                    let u = self.cur.v[a] - self.cur.v[b];
-                    g = if u > 0.0 { (pt.i / u).max(0.0) } else { 0.0 };
-                }
-                lin.set_device(k, g);
+            let chord = chord_drift.is_some() && {
+                self.newton_rhs(r);
+                lin.solve_factored(&mut self.d).is_ok()
+            };
+            if chord {
+                self.chord_steps += 1;
+            } else {
+                self.factored_steps += 1;
+                chord_drift = None;
+                self.set_jacobian(prob, lin, secant);
+                self.newton_rhs(r);
+                lin.solve(&mut self.d).map_err(|_| Fail::Singular)?;
             }
-            for (c, ci) in self.cur.cin.iter().enumerate() {
-                let mut g_in = ci.g_in;
-                if secant && g_in < 0.0 {
-                    let (a, b) = (
-                        prob.net.converters[c].input_pos_node,
-                        prob.net.converters[c].input_neg_node,
-                    );
-                    let u = self.cur.v[a] - self.cur.v[b];
-                    g_in = if u > 0.0 { (ci.i / u).max(0.0) } else { 0.0 };
-                }
-                lin.set_conv_in(c, g_in);
-                // Coupling, averaged like the output slope for a chattering converter
-                // (the efficiency factor switches at V_set).
-                let k = nc0 + c;
-                let mut g_x = ci.g_x;
-                let piece = self.cur.pts[k].piece;
-                if self.switches[k] > p.max_switches_before_relax && self.other[k] != piece {
-                    let cv = &prob.net.converters[c];
-                    let uo = self.cur.v[cv.output_pos_node] - self.cur.v[cv.output_neg_node];
-                    let ui = self.cur.v[cv.input_pos_node] - self.cur.v[cv.input_neg_node];
-                    let g2 = prob.convs[c].input_power(self.other[k], uo).1 / ui;
-                    if g2.is_finite() {
-                        g_x = 0.5 * (g_x + g2);
-                    }
-                }
-                lin.set_coupling(c, g_x);
-            }
-            let r = prob.net.reference_node;
-            self.d.clear();
-            self.d.extend(self.cur.f.iter().map(|&f| -f));
-            self.d[r] = 0.0;
-            lin.solve(&mut self.d).map_err(|_| Fail::Singular)?;
 
             let raw = max_abs(&self.d, 0.0);
             let vscale = max_abs(&self.cur.v, 1.0);
@@ -905,13 +969,13 @@ impl NewtonState {
             }
             std::mem::swap(&mut self.cur, &mut self.trial);
             let tol_v = p.voltage_tolerance_rel * vscale;
+            let q = raw / prev_full_raw;
             if self.cur.max_f <= p.kcl_tolerance_a {
                 if raw <= tol_v {
                     return Ok(it);
                 }
                 // A-posteriori bound of the new iterate's error (see
                 // `SolverParameters::contraction_estimate`).
-                let q = raw / prev_full_raw;
                 if p.contraction_estimate
                     && !secant
                     && full_step
@@ -926,6 +990,13 @@ impl NewtonState {
                 raw
             } else {
                 f64::INFINITY
+            };
+            let chord_drift_max = p.chord_max_drift_rel * prob.v_ref;
+            chord_drift = match chord_drift {
+                _ if !p.chord_steps || secant || !full_step || switched => None,
+                // A chord step that contracts too slowly: factor again.
+                Some(_) if chord && !(q <= p.contraction_estimate_max_q) => None,
+                drift => Some(drift.unwrap_or(0.0) + raw).filter(|&d| d <= chord_drift_max),
             };
             if stall >= p.stall_limit {
                 return Err(Fail::Stalled);
@@ -999,6 +1070,12 @@ impl PowerFlowSolver {
     /// (small pivot or too wide front) since the solver was created.
     pub fn linear_fallbacks(&self) -> usize {
         self.lin.fallbacks
+    }
+
+    /// Newton steps since the solver was created: (with a new factorisation, chord
+    /// steps reusing the last one).
+    pub fn newton_steps(&self) -> (u64, u64) {
+        (self.st.factored_steps, self.st.chord_steps)
     }
 
     /// Number of structured analyses (element patterns not seen in the previous

@@ -1098,6 +1098,71 @@ fn double_track(length_km: f64, xs: &[f64], powers: &[f64]) -> (Network, Vec<Tra
     (net, trains)
 }
 
+/// Start positions (km) and speeds (km/s) of `n` trains on a 10 km double-track line.
+fn moving_trains(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut g = Rng(7);
+    let x0 = (0..n).map(|_| g.range(0.0, 10.0)).collect();
+    let v = (0..n).map(|_| g.range(0.01, 0.03)).collect();
+    (x0, v)
+}
+
+/// Step `step` (1 s) of the trains of [`moving_trains`]: even ones run up, odd ones
+/// down, wrapping at the ends, each drawing 0.5 + 3.5 sin(...) MW.
+fn moving_trains_step(x0: &[f64], v: &[f64], step: usize) -> (Network, Vec<TrainInjection>) {
+    let t = step as f64;
+    let xs: Vec<f64> = (0..x0.len())
+        .map(|k| {
+            let d = if k % 2 == 0 { v[k] * t } else { -v[k] * t };
+            (x0[k] + d).rem_euclid(10.0)
+        })
+        .collect();
+    let powers: Vec<f64> = (0..x0.len())
+        .map(|k| 0.5e6 + 3.5e6 * (0.05 * t + k as f64).sin())
+        .collect();
+    double_track(10.0, &xs, &powers)
+}
+
+/// Chord steps (`SolverParameters::chord_steps`) reuse factorisations on a warm-started
+/// sequence and reach the same solutions as Newton steps alone, within the tolerance.
+#[test]
+fn chord_steps_save_factorisations_and_agree_with_newton() {
+    let (x0, v) = moving_trains(16);
+    let newton_only = SolverParameters {
+        chord_steps: false,
+        ..SolverParameters::default()
+    };
+    let mut chord = PowerFlowSolver::new(SolverParameters::default());
+    let mut newton = PowerFlowSolver::new(newton_only);
+    let (mut a, mut b) = (PowerFlowSolution::default(), PowerFlowSolution::default());
+    for step in 0..40 {
+        let (net, trains) = moving_trains_step(&x0, &v, step);
+        let warm_a = (step > 0).then(|| a.node_voltages_v.clone());
+        let warm_b = (step > 0).then(|| b.node_voltages_v.clone());
+        chord
+            .solve_into(&net, &trains, warm_a.as_deref(), &mut a)
+            .unwrap();
+        newton
+            .solve_into(&net, &trains, warm_b.as_deref(), &mut b)
+            .unwrap();
+        check_solution(&net, &trains, &a, chord.params());
+        assert!(a.max_kcl_residual_a <= chord.params().kcl_tolerance_a);
+        for (x, y) in a.node_voltages_v.iter().zip(&b.node_voltages_v) {
+            assert!(
+                (x - y).abs() <= 1e-5 * x.abs().max(1.0),
+                "step {step}: {x} vs {y}"
+            );
+        }
+    }
+    let (factored, chord_steps) = chord.newton_steps();
+    let (newton_factored, none) = newton.newton_steps();
+    assert_eq!(none, 0);
+    assert!(chord_steps > 0, "no chord step taken");
+    assert!(
+        factored < newton_factored,
+        "{factored} factorisations with chord steps, {newton_factored} without"
+    );
+}
+
 /// A simulated sequence on a double-track line: the structured solver, reused through
 /// `solve_into` with two alternating solutions, agrees with fresh dense solves at every
 /// step, never falls back to the pivoted LU, and re-analyses only changed patterns.
@@ -1106,23 +1171,10 @@ fn structured_solve_into_sequence_matches_dense() {
     let mut solver = PowerFlowSolver::new(SolverParameters::default());
     let pd = params(LinearSolverKind::Dense);
     let (mut prev, mut next) = (PowerFlowSolution::default(), PowerFlowSolution::default());
-    let mut g = Rng(7);
-    let n = 16;
-    let x0: Vec<f64> = (0..n).map(|_| g.range(0.0, 10.0)).collect();
-    let v: Vec<f64> = (0..n).map(|_| g.range(0.01, 0.03)).collect();
+    let (x0, v) = moving_trains(16);
     let mut patterns = std::collections::HashSet::new();
     for step in 0..40 {
-        let t = step as f64;
-        let xs: Vec<f64> = (0..n)
-            .map(|k| {
-                let d = if k % 2 == 0 { v[k] * t } else { -v[k] * t };
-                (x0[k] + d).rem_euclid(10.0)
-            })
-            .collect();
-        let powers: Vec<f64> = (0..n)
-            .map(|k| 0.5e6 + 3.5e6 * (0.05 * t + k as f64).sin())
-            .collect();
-        let (net, trains) = double_track(10.0, &xs, &powers);
+        let (net, trains) = moving_trains_step(&x0, &v, step);
         let pattern: Vec<(usize, usize)> = net.branches.iter().map(|b| (b.from, b.to)).collect();
         let new_pattern = patterns.insert(pattern.clone());
         let warm = (step > 0).then_some(prev.node_voltages_v.as_slice());
