@@ -28,7 +28,8 @@
 //! The analysis is redone only when the element terminals change (trains passing each
 //! other or a substation) and costs a few linear passes. The numeric phase assembles
 //! each element when its first terminal is eliminated and performs the forward
-//! substitution on the fly, so the factor's lower part is never stored.
+//! substitution on the fly; the lower factor is stored only so that
+//! [`StructuredLu::solve_factored`] can solve further right-hand sides.
 //!
 //! Pivoting: the Jacobian is structurally symmetric but may be numerically
 //! non-symmetric (converter couplings, at junctions only) and indefinite
