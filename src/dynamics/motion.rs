@@ -249,6 +249,80 @@ const EVENT_TIME_TOL_S: f64 = 1e-10;
 /// Speeds within this of a threshold count as reached (m/s).
 const SPEED_TOL_MS: f64 = 1e-9;
 
+/// Tolerance of the root along the Hermite interpolant (s): the Newton steps that follow
+/// converge quadratically from there, so it need not be tight.
+const HERMITE_ROOT_TOL_S: f64 = 1e-6;
+/// Newton iterations on RK4 steps after the interpolant's root, before Illinois takes over.
+const NEWTON_STEPS: usize = 4;
+
+/// The cubic Hermite interpolant of one step of length `h` from the states and their
+/// derivatives at both ends.
+struct Hermite<'s> {
+    y0: &'s State,
+    f0: &'s State,
+    y1: &'s State,
+    f1: &'s State,
+    h: f64,
+}
+
+impl<'s> Hermite<'s> {
+    fn new(y0: &'s State, f0: &'s State, y1: &'s State, f1: &'s State, h: f64) -> Self {
+        Self { y0, f0, y1, f1, h }
+    }
+
+    /// Component `i` at `tau` into the step.
+    fn at(&self, i: usize, tau: f64) -> f64 {
+        let th = tau / self.h;
+        let (th2, th3) = (th * th, th * th * th);
+        let h00 = 2.0 * th3 - 3.0 * th2 + 1.0;
+        let h10 = th3 - 2.0 * th2 + th;
+        let h01 = 3.0 * th2 - 2.0 * th3;
+        let h11 = th3 - th2;
+        h00 * self.y0[i] + h10 * self.h * self.f0[i] + h01 * self.y1[i] + h11 * self.h * self.f1[i]
+    }
+}
+
+/// Illinois false position (falling back to bisection) on a bracket where `f` is
+/// negative at `lo` and non-negative at `hi`, down to a width of `tol`. `f` returns the
+/// function value and a payload; returns the final bracket and the payload at its upper
+/// end, where the function is non-negative.
+fn illinois<P>(
+    mut f: impl FnMut(f64) -> (f64, P),
+    (mut lo, mut g_lo): (f64, f64),
+    (mut hi, (mut g_hi, mut p_hi)): (f64, (f64, P)),
+    tol: f64,
+) -> (f64, f64, P) {
+    let width = hi - lo;
+    let mut side: i32 = 0;
+    for _ in 0..200 {
+        if hi - lo <= tol {
+            break;
+        }
+        let mut mid = (lo * g_hi - hi * g_lo) / (g_hi - g_lo);
+        if !(mid > lo && mid < hi) || (hi - lo) > 0.5 * width && side.abs() > 2 {
+            mid = 0.5 * (lo + hi);
+        }
+        let (g_mid, p_mid) = f(mid);
+        if g_mid >= 0.0 {
+            hi = mid;
+            g_hi = g_mid;
+            p_hi = p_mid;
+            if side == 1 {
+                g_lo *= 0.5;
+            }
+            side = if side >= 1 { side + 1 } else { 1 };
+        } else {
+            lo = mid;
+            g_lo = g_mid;
+            if side == -1 {
+                g_hi *= 0.5;
+            }
+            side = if side <= -1 { side - 1 } else { -1 };
+        }
+    }
+    (lo, hi, p_hi)
+}
+
 impl<'a> TrainMotion<'a> {
     /// A train at rest with its front at `start_m`, at time `start_s`.
     pub fn new(
@@ -716,8 +790,15 @@ impl<'a> TrainMotion<'a> {
     }
 
     /// Time into the substep of the first event, within `EVENT_TIME_TOL_S`, on the side
-    /// where it has happened (Illinois false position, falling back to bisection), and
-    /// the state there. `end` is the state at `h` and its event value.
+    /// where it has happened, and the state there. `end` is the state at `h` and its event
+    /// value.
+    ///
+    /// The state and its derivative are known at both ends of the step, so the root of the
+    /// event function along their cubic Hermite interpolant costs no integration. It is
+    /// within the interpolant's error (O(h^5) in the state) of the root along the RK4
+    /// steps, which Newton iterations on RK4 steps then reach; each iterate is pushed a
+    /// quarter of the tolerance past the root so the bracket closes from both sides.
+    /// Whatever they do not settle, Illinois false position finishes on the bracket.
     fn locate_event(
         &self,
         control: Control,
@@ -730,39 +811,48 @@ impl<'a> TrainMotion<'a> {
             let y = self.rk4(control, self.time_s, &self.y, k1, tau);
             (self.event_value(e, self.time_s + tau, &y), y)
         };
-        let (mut lo, mut hi) = (0.0, h);
-        let (mut y_hi, mut g_hi) = end;
+        let (y_end, g_end) = end;
         // At tau = 0 the state is the current one (no integration needed).
-        let mut g_lo = self
+        let g_start = self
             .event_value(e, self.time_s, &self.y)
             .min(-f64::MIN_POSITIVE);
-        let mut side: i32 = 0;
-        for _ in 0..200 {
-            if hi - lo <= EVENT_TIME_TOL_S {
+        let seg = self.segment_at(self.y[0]);
+        let k_end = self.derivative(control, seg, self.time_s + h, &y_end);
+        let cubic = Hermite::new(&self.y, k1, &y_end, &k_end, h);
+        let g_cubic = |tau: f64| {
+            let mut y = [0.0; N_STATE];
+            (y[0], y[1]) = (cubic.at(0, tau), cubic.at(1, tau));
+            (self.event_value(e, self.time_s + tau, &y), ())
+        };
+        let (cubic_lo, cubic_hi, ()) = illinois(
+            g_cubic,
+            (0.0, g_start),
+            (h, (g_end, ())),
+            HERMITE_ROOT_TOL_S,
+        );
+        let mut guess = 0.5 * (cubic_lo + cubic_hi);
+        let eta = 1e-6 * h;
+        let slope = (g_cubic((guess + eta).min(h)).0 - g_cubic((guess - eta).max(0.0)).0)
+            / ((guess + eta).min(h) - (guess - eta).max(0.0));
+        let (mut lo, mut g_lo) = (0.0, g_start);
+        let (mut hi, mut y_hi, mut g_hi) = (h, y_end, g_end);
+        for _ in 0..NEWTON_STEPS {
+            if hi - lo <= EVENT_TIME_TOL_S || !(guess > lo && guess < hi) {
                 break;
             }
-            let mut mid = (lo * g_hi - hi * g_lo) / (g_hi - g_lo);
-            if !(mid > lo && mid < hi) || (hi - lo) > 0.5 * h && side.abs() > 2 {
-                mid = 0.5 * (lo + hi);
-            }
-            let (g_mid, y_mid) = g(mid);
+            let (g_mid, y_mid) = g(guess);
             if g_mid >= 0.0 {
-                hi = mid;
-                g_hi = g_mid;
-                y_hi = y_mid;
-                if side == 1 {
-                    g_lo *= 0.5;
-                }
-                side = if side >= 1 { side + 1 } else { 1 };
+                (hi, y_hi, g_hi) = (guess, y_mid, g_mid);
             } else {
-                lo = mid;
-                g_lo = g_mid;
-                if side == -1 {
-                    g_hi *= 0.5;
-                }
-                side = if side <= -1 { side - 1 } else { -1 };
+                (lo, g_lo) = (guess, g_mid);
             }
+            if !(slope.is_finite() && slope > 0.0) {
+                break;
+            }
+            let push = if g_mid >= 0.0 { -0.25 } else { 0.25 } * EVENT_TIME_TOL_S;
+            guess += push - g_mid / slope;
         }
+        let (_, hi, y_hi) = illinois(g, (lo, g_lo), (hi, (g_hi, y_hi)), EVENT_TIME_TOL_S);
         (hi, y_hi)
     }
 
@@ -913,6 +1003,85 @@ mod tests {
         // Continuity at a0 -> 0.
         let tiny = braking_distance_m(20.0, 0.0, 1e-12, 1.0, 14.0);
         assert!((tiny - plain).abs() < 1e-6);
+    }
+
+    #[test]
+    fn hermite_interpolant_is_exact_for_cubics() {
+        // s = 1 + 2 t + 3 t^2 / 2 - t^3 / 6 and its derivative, on a step of 2 s.
+        let s = |t: f64| 1.0 + 2.0 * t + 1.5 * t * t - t.powi(3) / 6.0;
+        let ds = |t: f64| 2.0 + 3.0 * t - 0.5 * t * t;
+        let h = 2.0;
+        let (mut y0, mut f0, mut y1, mut f1) = (
+            [0.0; N_STATE],
+            [0.0; N_STATE],
+            [0.0; N_STATE],
+            [0.0; N_STATE],
+        );
+        (y0[0], f0[0], y1[0], f1[0]) = (s(0.0), ds(0.0), s(h), ds(h));
+        let cubic = Hermite::new(&y0, &f0, &y1, &f1, h);
+        for tau in [0.0, 0.3, 1.0, 1.7, 2.0] {
+            assert!((cubic.at(0, tau) - s(tau)).abs() < 1e-13, "tau {tau}");
+        }
+    }
+
+    /// A train on level track with no running resistance, below its base speed: constant
+    /// acceleration a = F / M, so each event time is known in closed form.
+    fn constant_acceleration_train() -> (TrainParams, TrackLookup) {
+        let mut stock = crate::dynamics::params::tests::one_tonne();
+        stock.running_resistance = crate::model::RunningResistance {
+            a_kgf_per_t: 0.0,
+            b_kgf_per_t_per_kmh: 0.0,
+            c_kgf_per_t_per_kmh2: 0.0,
+        };
+        let profile: crate::model::TrackProfile =
+            serde_json::from_str(r#"{"name": "flat", "end_m": 3000, "line_speed_kmh": 100}"#)
+                .unwrap();
+        (TrainParams::from_stock(&stock), TrackLookup::new(&profile))
+    }
+
+    fn located_event(m: &TrainMotion, h: f64) -> (f64, State) {
+        let control = m.control;
+        let events = m.events();
+        let k1 = m.first_stage(control);
+        let y_end = m.rk4(control, m.time_s, &m.y, &k1, h);
+        let g_end = m.event_value(&events, m.time_s + h, &y_end);
+        assert!(g_end >= 0.0, "no event within {h} s");
+        m.locate_event(control, &events, &k1, h, (y_end, g_end))
+    }
+
+    #[test]
+    fn events_are_located_at_their_closed_form_times_under_constant_acceleration() {
+        let (p, t) = constant_acceleration_train();
+        let a = p.max_tractive_force_n / p.mass_effective_kg();
+        let plan = |coast_from_m| DrivingPlan {
+            stop_m: 2500.0,
+            coast_from_m,
+            remotor_below_ms: 0.0,
+        };
+        // Speed event: the electric brake's fade-out end (3 km/h) is the first speed kink
+        // above rest, reached at v / a.
+        let m = TrainMotion::new(&p, &t, 100.0, 5.0, plan(None));
+        let kink = p.electric_fade_end_ms;
+        let (tau, y) = located_event(&m, 2.0);
+        let exact = kink / a;
+        assert!(
+            tau >= exact - 1e-12 && tau - exact <= EVENT_TIME_TOL_S,
+            "{tau} vs {exact}"
+        );
+        assert!(y[1] >= kink && y[1] - kink < 1e-9);
+        assert!((y[0] - (100.0 + a * tau * tau / 2.0)).abs() < 1e-12);
+        // Position event: coasting from 100.3 m, reached at sqrt(2 x 0.3 / a), before the
+        // kink.
+        let m = TrainMotion::new(&p, &t, 100.0, 5.0, plan(Some(100.3)));
+        let (tau, y) = located_event(&m, 2.0);
+        let exact = (2.0 * 0.3 / a).sqrt();
+        assert!(exact < kink / a);
+        assert!(
+            tau >= exact - 1e-12 && tau - exact <= EVENT_TIME_TOL_S,
+            "{tau} vs {exact}"
+        );
+        assert!(y[0] >= 100.3 && y[0] - 100.3 < 1e-9);
+        assert!((y[1] - a * tau).abs() < 1e-12);
     }
 
     fn seed_emu_on_level_track() -> (TrainParams, TrackLookup) {
