@@ -386,8 +386,12 @@ impl<'a> TrainMotion<'a> {
     /// It is fixed during each [`TrainMotion::advance`]; call it between steps.
     pub fn set_authority_m(&mut self, end_m: Option<f64>) {
         let i = self.authority_index();
-        self.targets[i].pos_m = end_m.unwrap_or(f64::INFINITY);
-        self.onset_cache.set(None);
+        let end_m = end_m.unwrap_or(f64::INFINITY);
+        if self.targets[i].pos_m.to_bits() != end_m.to_bits() {
+            // The brake onset depends on the targets: a cached value is stale.
+            self.targets[i].pos_m = end_m;
+            self.onset_cache.set(None);
+        }
         self.decide();
     }
 
@@ -490,8 +494,15 @@ impl<'a> TrainMotion<'a> {
 
     fn electrical_power_of(&self, f: &Forces, v: f64) -> f64 {
         let p = self.params;
-        f.traction_n * v / p.motoring_efficiency.at(v) + p.auxiliary_power_w
-            - f.electric_brake_n * v * p.regenerating_efficiency.at(v)
+        // A zero force draws or returns nothing: skip its efficiency lookup.
+        let mut w = p.auxiliary_power_w;
+        if f.traction_n != 0.0 {
+            w += f.traction_n * v / p.motoring_efficiency.at(v);
+        }
+        if f.electric_brake_n != 0.0 {
+            w -= f.electric_brake_n * v * p.regenerating_efficiency.at(v);
+        }
+        w
     }
 
     /// Advances the motion by `dt_s`, splitting the interval at every event.
@@ -505,15 +516,16 @@ impl<'a> TrainMotion<'a> {
             let h = end_s - self.time_s;
             let control = self.control;
             let events = self.events();
-            // The first stage is the same for every trial step from this state.
-            let k1 = self.first_stage(control);
-            let y_end = self.rk4(control, self.time_s, &self.y, &k1, h);
+            // The segment and the first stage are the same for every trial step from here.
+            let seg = self.segment_at(self.y[0]);
+            let k1 = self.derivative(control, seg, self.time_s, &self.y);
+            let y_end = self.rk4(control, seg, self.time_s, &self.y, &k1, h);
             let g_end = self.event_value(&events, self.time_s + h, &y_end);
             if g_end < 0.0 {
                 self.time_s += h;
                 self.y = y_end;
             } else {
-                let (tau, y_tau) = self.locate_event(control, &events, &k1, h, (y_end, g_end));
+                let (tau, y_tau) = self.locate_event(control, seg, &events, &k1, h, (y_end, g_end));
                 self.y = y_tau;
                 self.time_s += tau;
             }
@@ -696,11 +708,11 @@ impl<'a> TrainMotion<'a> {
 
     fn events(&self) -> Events {
         let (s, v) = (self.y[0], self.y[1]);
+        // Sorted: the first one beyond s by a binary search.
         let next_breakpoint_m = self
             .breakpoints
-            .iter()
+            .get(self.breakpoints.partition_point(|&b| b <= s + 1e-9))
             .copied()
-            .find(|&b| b > s + 1e-9)
             .unwrap_or(f64::INFINITY);
         let kink_above_ms = self
             .speed_kinks
@@ -799,16 +811,18 @@ impl<'a> TrainMotion<'a> {
     /// steps, which Newton iterations on RK4 steps then reach; each iterate is pushed a
     /// quarter of the tolerance past the root so the bracket closes from both sides.
     /// Whatever they do not settle, Illinois false position finishes on the bracket.
+    #[allow(clippy::too_many_arguments)]
     fn locate_event(
         &self,
         control: Control,
+        seg: Segment,
         e: &Events,
         k1: &State,
         h: f64,
         end: (State, f64),
     ) -> (f64, State) {
         let g = |tau: f64| {
-            let y = self.rk4(control, self.time_s, &self.y, k1, tau);
+            let y = self.rk4(control, seg, self.time_s, &self.y, k1, tau);
             (self.event_value(e, self.time_s + tau, &y), y)
         };
         let (y_end, g_end) = end;
@@ -816,7 +830,6 @@ impl<'a> TrainMotion<'a> {
         let g_start = self
             .event_value(e, self.time_s, &self.y)
             .min(-f64::MIN_POSITIVE);
-        let seg = self.segment_at(self.y[0]);
         let k_end = self.derivative(control, seg, self.time_s + h, &y_end);
         let cubic = Hermite::new(&self.y, k1, &y_end, &k_end, h);
         let g_cubic = |tau: f64| {
@@ -945,16 +958,9 @@ impl<'a> TrainMotion<'a> {
         ]
     }
 
-    /// The first Runge-Kutta stage at the current state.
-    fn first_stage(&self, control: Control) -> State {
-        let seg = self.segment_at(self.y[0]);
-        self.derivative(control, seg, self.time_s, &self.y)
-    }
-
     /// One classical Runge-Kutta step of length `h` from (t, y), with the track segment
-    /// where it starts; `k1` is the first stage there (`first_stage`).
-    fn rk4(&self, control: Control, t: f64, y: &State, k1: &State, h: f64) -> State {
-        let seg = self.segment_at(y[0]);
+    /// where it starts, `seg`; `k1` is the first stage there.
+    fn rk4(&self, control: Control, seg: Segment, t: f64, y: &State, k1: &State, h: f64) -> State {
         let add = |a: &State, k: &State, c: f64| -> State {
             let mut out = *a;
             for i in 0..N_STATE {
@@ -1042,11 +1048,12 @@ mod tests {
     fn located_event(m: &TrainMotion, h: f64) -> (f64, State) {
         let control = m.control;
         let events = m.events();
-        let k1 = m.first_stage(control);
-        let y_end = m.rk4(control, m.time_s, &m.y, &k1, h);
+        let seg = m.segment_at(m.y[0]);
+        let k1 = m.derivative(control, seg, m.time_s, &m.y);
+        let y_end = m.rk4(control, seg, m.time_s, &m.y, &k1, h);
         let g_end = m.event_value(&events, m.time_s + h, &y_end);
         assert!(g_end >= 0.0, "no event within {h} s");
-        m.locate_event(control, &events, &k1, h, (y_end, g_end))
+        m.locate_event(control, seg, &events, &k1, h, (y_end, g_end))
     }
 
     #[test]
