@@ -717,6 +717,18 @@ fn random_case_with(
     (net, trains)
 }
 
+/// A random case of up to 12 trains, 80 % of them regenerating.
+fn regen_heavy_case(seed: u64) -> (Network, Vec<TrainInjection>) {
+    let (net, mut trains) = random_case_with(seed, 12, 1.0, 0.0);
+    let mut g = Rng(seed ^ 0x9E37_79B9_7F4A_7C15);
+    for t in &mut trains {
+        if g.unit() < 0.8 {
+            t.requested_power_w = -t.requested_power_w.abs();
+        }
+    }
+    (net, trains)
+}
+
 /// Solves `net` with the dense reference and every other linear solver; checks every
 /// solution and that they agree (voltages to 1e-6 relative without collapse, served
 /// fraction to 1e-3 with), and that a warm start from the solution is accepted at once.
@@ -784,13 +796,7 @@ proptest! {
     /// their limits; every solver agrees with the dense reference.
     #[test]
     fn regen_heavy_random_networks_match_dense(seed in any::<u64>()) {
-        let (net, mut trains) = random_case_with(seed, 12, 1.0, 0.0);
-        let mut g = Rng(seed ^ 0x9E37_79B9_7F4A_7C15);
-        for t in &mut trains {
-            if g.unit() < 0.8 {
-                t.requested_power_w = -t.requested_power_w.abs();
-            }
-        }
+        let (net, trains) = regen_heavy_case(seed);
         all_solvers_agree(&net, &trains)?;
     }
 }
@@ -1247,4 +1253,19 @@ fn too_wide_front_falls_back_to_pivoted_lu() {
     for (a, b) in s.node_voltages_v.iter().zip(&d.node_voltages_v) {
         assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{a} vs {b}");
     }
+}
+
+/// Known failure, found by `regen_heavy_random_networks_match_dense` (seed below): five
+/// regenerating trains (2.25 MW) behind a blocked diode substation and one MVDC-fed
+/// converter whose return limit (2.21 MW) binds, so the trains must curtail near
+/// 1800 V. Newton stalls at the converter's kink (its step towards the curtailment band
+/// climbs a residual hill the line search refuses, then the converter toggles between
+/// droop and constant-power sink), and the secant variant creeps up 1.5 V per iteration
+/// until the stall limit. Run with `cargo test --release -- --ignored regen_beyond`.
+#[test]
+#[ignore = "known non-convergence, see the comment"]
+fn regen_beyond_converter_limit_converges_seed_3791647764761258138() {
+    let seed = 3791647764761258138u64;
+    let (net, trains) = regen_heavy_case(seed);
+    all_solvers_agree(&net, &trains).unwrap();
 }
