@@ -52,6 +52,14 @@ type Front64 = [[f64; STRIDE]; STRIDE];
 fn sl(s: u8) -> usize {
     s as usize & (STRIDE - 1)
 }
+/// Sets `v` to `n` copies of `x`, reusing its storage (same result as `clear` then
+/// `resize`, but the existing part is overwritten by a `fill`, usually a `memset`).
+#[inline]
+fn reset<T: Copy>(v: &mut Vec<T>, n: usize, x: T) {
+    v.truncate(n);
+    v.fill(x);
+    v.resize(n, x);
+}
 /// Threshold pivoting: the diagonal pivot must be at least this fraction of the largest
 /// off-diagonal entry of its row and column.
 pub(crate) const PIVOT_THRESHOLD: f64 = 1e-2;
@@ -184,6 +192,8 @@ pub(crate) struct StructuredLu {
     bucket: Vec<u32>,
     bstart: Vec<u32>,
     cpl_steps: Vec<(u32, u32)>,
+    /// Junction-level elements (g index, a, b), from `rkey`.
+    elems: Vec<[u32; 3]>,
     // --- analysis result ---
     /// Elimination items in order: a scalar step index, or `LADDER | ladder index`.
     items: Vec<u32>,
@@ -309,16 +319,11 @@ impl StructuredLu {
     fn node_info(&mut self, topo: &Topology) {
         let n = topo.node_count;
         let r = topo.reference;
-        self.bdeg.clear();
-        self.bdeg.resize(n, 0);
-        self.be.clear();
-        self.be.resize(n, [NONE; 2]);
-        self.tdeg.clear();
-        self.tdeg.resize(n, 0);
-        self.te.clear();
-        self.te.resize(n, NONE);
-        self.junction.clear();
-        self.junction.resize(n, false);
+        reset(&mut self.bdeg, n, 0);
+        reset(&mut self.be, n, [NONE; 2]);
+        reset(&mut self.tdeg, n, 0);
+        reset(&mut self.te, n, NONE);
+        reset(&mut self.junction, n, false);
         for (e, &[a, b]) in topo.two[..topo.branches].iter().enumerate() {
             if a != b {
                 for x in [a as usize, b as usize] {
@@ -361,10 +366,8 @@ impl StructuredLu {
     /// Finds every ladder entered from a junction by a conductor (see [`Ladder`]) and
     /// marks its nodes `in_ladder`.
     fn find_ladders(&mut self, topo: &Topology) {
-        self.visited.clear();
-        self.visited.resize(topo.node_count, false);
-        self.in_ladder.clear();
-        self.in_ladder.resize(topo.node_count, false);
+        reset(&mut self.visited, topo.node_count, false);
+        reset(&mut self.in_ladder, topo.node_count, false);
         self.ladders.clear();
         self.pairs.clear();
         for &[a, b] in &topo.two[..topo.branches] {
@@ -475,16 +478,17 @@ impl StructuredLu {
         let valid = |x: u32| x as usize != r;
         // Elements of the junction level (from the key): (g index, a, b).
         let sep = self.rkey[2..].iter().position(|&x| x == NONE).unwrap() + 2;
-        let elems: Vec<[u32; 3]> = self.rkey[2..sep]
-            .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2]])
-            .collect();
+        let mut elems = std::mem::take(&mut self.elems);
+        elems.clear();
+        elems.extend(
+            self.rkey[2..sep]
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]]),
+        );
         // Adjacency (CSR, duplicates allowed) of the junction level, and the ladders at
         // each node.
-        self.ptr.clear();
-        self.ptr.resize(n + 1, 0);
-        self.lptr.clear();
-        self.lptr.resize(n + 1, 0);
+        reset(&mut self.ptr, n + 1, 0);
+        reset(&mut self.lptr, n + 1, 0);
         let pairs_of = |e: &[u32; 3]| [(e[1], e[2])];
         let cpl_pairs = |c: &[u32; 4]| [(c[0], c[2]), (c[0], c[3]), (c[1], c[2]), (c[1], c[3])];
         {
@@ -515,10 +519,8 @@ impl StructuredLu {
                 self.lptr[i + 1] += self.lptr[i];
             }
         }
-        self.adj.clear();
-        self.adj.resize(self.ptr[n] as usize, 0);
-        self.ladj.clear();
-        self.ladj.resize(self.lptr[n] as usize, 0);
+        reset(&mut self.adj, self.ptr[n] as usize, 0);
+        reset(&mut self.ladj, self.lptr[n] as usize, 0);
         {
             let (ptr, adj) = (&mut self.ptr, &mut self.adj);
             let mut push = |a: u32, b: u32| {
@@ -548,25 +550,20 @@ impl StructuredLu {
                     *p += 1;
                 }
             }
-            for i in (1..=n).rev() {
-                ptr[i] = ptr[i - 1];
-                self.lptr[i] = self.lptr[i - 1];
-            }
+            ptr.copy_within(0..n, 1);
+            self.lptr.copy_within(0..n, 1);
             ptr[0] = 0;
             self.lptr[0] = 0;
         }
 
         // Order: junctions breadth first; before a junction, its ladders and its groups
         // of other interior nodes.
-        self.visited.clear();
-        self.visited.resize(n, false);
-        self.ladder_done.clear();
-        self.ladder_done.resize(self.ladders.len(), false);
+        reset(&mut self.visited, n, false);
+        reset(&mut self.ladder_done, self.ladders.len(), false);
         self.items.clear();
         self.var.clear();
         self.jqueue.clear();
-        self.pos.clear();
-        self.pos.resize(n, u32::MAX);
+        reset(&mut self.pos, n, u32::MAX);
         if r < n {
             self.visited[r] = true;
         }
@@ -607,7 +604,9 @@ impl StructuredLu {
                 self.group_from(s);
             }
         }
-        self.front_simulation(topo, &elems)
+        let result = self.front_simulation(topo, &elems);
+        self.elems = elems;
+        result
     }
 
     /// Appends ladder `l` as an item (once); its end junctions join the queue.
@@ -679,8 +678,7 @@ impl StructuredLu {
         // Counting sort by item: bucket i is `bucket[bstart[i]..bstart[i + 1]]`.
         let mi = self.items.len();
         let bstart = &mut self.bstart;
-        bstart.clear();
-        bstart.resize(mi + 2, 0);
+        reset(bstart, mi + 2, 0);
         for e in elems {
             let i = first(&e[1..]);
             if i != u32::MAX {
@@ -690,8 +688,7 @@ impl StructuredLu {
         for i in 0..mi {
             bstart[i + 2] += bstart[i + 1];
         }
-        self.bucket.clear();
-        self.bucket.resize(bstart[mi + 1] as usize, 0);
+        reset(&mut self.bucket, bstart[mi + 1] as usize, 0);
         for (q, e) in elems.iter().enumerate() {
             let i = first(&e[1..]);
             if i != u32::MAX {
@@ -712,8 +709,7 @@ impl StructuredLu {
         );
         cpl_steps.sort_unstable();
 
-        self.slot_of.clear();
-        self.slot_of.resize(topo.node_count, u8::MAX);
+        reset(&mut self.slot_of, topo.node_count, u8::MAX);
         self.piv.clear();
         self.nbr_off.clear();
         self.nbr_slot.clear();
@@ -722,8 +718,7 @@ impl StructuredLu {
         self.asm.clear();
         self.cpl_off.clear();
         self.cpl.clear();
-        self.ladder_slots.clear();
-        self.ladder_slots.resize(self.ladders.len(), [TRASH; 4]);
+        reset(&mut self.ladder_slots, self.ladders.len(), [TRASH; 4]);
         let mut front = Front {
             mask: [0; CAP],
             var_of_slot: [0; CAP],
