@@ -240,9 +240,18 @@ pub struct TrainMotion<'a> {
     /// it several times at the same state (end of a substep, mode decision, next
     /// substep's events).
     onset_cache: Cell<Option<OnsetCache>>,
+    /// Last [`TrainMotion::segment_at`] result and the chainages `[lo, hi)` over which
+    /// the track lookups return the same: the integrator asks for nearby chainages over
+    /// and over within one substep.
+    segment_cache: Cell<Option<(f64, f64, Segment)>>,
 }
 
 type OnsetCache = (u64, u64, f64, Option<usize>);
+
+/// Relative and absolute widening of the braking-distance bounds that prune the
+/// brake-onset scan, far beyond the rounding error of [`braking_distance_m`].
+const ONSET_BOUND_REL: f64 = 1e-6;
+const ONSET_BOUND_ABS_M: f64 = 1e-6;
 
 /// Root-finding tolerance for event times (s).
 const EVENT_TIME_TOL_S: f64 = 1e-10;
@@ -364,6 +373,7 @@ impl<'a> TrainMotion<'a> {
             stopped_at_s: None,
             supply_limit_w: f64::INFINITY,
             onset_cache: Cell::new(None),
+            segment_cache: Cell::new(None),
         };
         motion.decide();
         motion
@@ -571,14 +581,46 @@ impl<'a> TrainMotion<'a> {
         r
     }
 
+    /// The scan of [`TrainMotion::brake_onset`]. Every target ahead is first bounded
+    /// cheaply: the braking distance from `v` to `vt` lies within
+    /// `[(v^2 - vt^2) / 2a, v T + (v^2 - vt^2) / 2a]` for service deceleration `a` and
+    /// build-up `T` (the deceleration never exceeds `a`, and it reaches `a` within `T`
+    /// without the train ever speeding up), widened for rounding. A target whose upper
+    /// bound falls below the best lower bound can neither win nor tie, so only the
+    /// others get the exact [`braking_distance_m`], in the original order and with the
+    /// original arithmetic: the result is the same, bit for bit. The natural
+    /// deceleration is needed only for those exact evaluations.
     fn brake_onset_uncached(&self, s: f64, v: f64) -> (f64, Option<usize>) {
         let p = self.params;
-        let a_nat = self.natural_decel_ms2(s, v);
+        let decel = p.service_deceleration_ms2;
+        let build_up = p.brake_build_up_s.max(0.0);
+        let bounded = decel > 0.0 && decel.is_finite() && build_up.is_finite();
+        let ahead = |t: &Target| !(t.pos_m < s - 1e-6 || v <= t.speed_ms + SPEED_TOL_MS);
+        // Bounds of the onset function g = d - (pos - s) of one target; monotone rounding
+        // keeps the computed g between them when the distance is between its bounds.
+        let bounds = |t: &Target| {
+            let gap = t.pos_m - s;
+            let plain = (v * v - t.speed_ms * t.speed_ms) / (2.0 * decel);
+            let lo = plain * (1.0 - ONSET_BOUND_REL) - ONSET_BOUND_ABS_M;
+            let hi = (v * build_up + plain) * (1.0 + ONSET_BOUND_REL) + ONSET_BOUND_ABS_M;
+            (lo - gap, hi - gap)
+        };
+        let threshold = if bounded {
+            self.targets
+                .iter()
+                .filter(|t| ahead(t))
+                .map(|t| bounds(t).0)
+                .fold(f64::NEG_INFINITY, f64::max)
+        } else {
+            f64::NEG_INFINITY
+        };
+        let mut a_nat = None;
         let mut worst = (f64::NEG_INFINITY, None);
         for (i, t) in self.targets.iter().enumerate() {
-            if t.pos_m < s - 1e-6 || v <= t.speed_ms + SPEED_TOL_MS {
+            if !ahead(t) || (bounded && bounds(t).1 < threshold) {
                 continue;
             }
+            let a_nat = *a_nat.get_or_insert_with(|| self.natural_decel_ms2(s, v));
             let d = braking_distance_m(
                 v,
                 t.speed_ms,
@@ -870,10 +912,19 @@ impl<'a> TrainMotion<'a> {
     }
 
     fn segment_at(&self, s: f64) -> Segment {
-        Segment {
-            gradient_per_mille: self.track.gradient_per_mille(s),
-            radius_m: self.track.curve_radius_m(s),
+        if let Some((lo, hi, seg)) = self.segment_cache.get()
+            && lo <= s
+            && s < hi
+        {
+            return seg;
         }
+        let (gradient_per_mille, radius_m, lo, hi) = self.track.gradient_and_radius_with_range(s);
+        let seg = Segment {
+            gradient_per_mille,
+            radius_m,
+        };
+        self.segment_cache.set(Some((lo, hi, seg)));
+        seg
     }
 
     /// Forces with the tractive effort cut to the supply limit.

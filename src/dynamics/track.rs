@@ -46,6 +46,23 @@ impl<T: Copy> Piecewise<T> {
     fn at(&self, s: f64) -> T {
         self.values[self.index(s)]
     }
+
+    /// The value at `s`, as [`Piecewise::at`], and the interval `[lo, hi)` of chainages
+    /// with the same bound count below them, on which [`Piecewise::at`] returns it too.
+    fn at_with_range(&self, s: f64) -> (T, f64, f64) {
+        let i = self.bounds.partition_point(|&b| b <= s);
+        let lo = if i > 0 {
+            self.bounds[i - 1]
+        } else {
+            f64::NEG_INFINITY
+        };
+        let hi = self.bounds.get(i).copied().unwrap_or(f64::INFINITY);
+        (
+            self.values[i.saturating_sub(1).min(self.values.len() - 1)],
+            lo,
+            hi,
+        )
+    }
 }
 
 /// One track's profile in SI units, ready for the integrator.
@@ -102,6 +119,15 @@ impl TrackLookup {
     /// Gradient (per mille, positive uphill) at chainage `s`.
     pub fn gradient_per_mille(&self, s: f64) -> f64 {
         self.gradient.at(s)
+    }
+
+    /// Gradient and curve radius at `s`, as [`TrackLookup::gradient_per_mille`] and
+    /// [`TrackLookup::curve_radius_m`], and an interval `[lo, hi)` (around `s`, unless `s`
+    /// is NaN) over which both return the same.
+    pub fn gradient_and_radius_with_range(&self, s: f64) -> (f64, Option<f64>, f64, f64) {
+        let (g, g_lo, g_hi) = self.gradient.at_with_range(s);
+        let (r, r_lo, r_hi) = self.radius.at_with_range(s);
+        (g, r, g_lo.max(r_lo), g_hi.min(r_hi))
     }
 
     /// Curve radius (m) at `s`, `None` on straight track.
@@ -216,5 +242,37 @@ mod tests {
         assert_eq!(t.speed_limit_under_train_ms(1301.0, 100.0), 25.0);
         assert_eq!(t.speed_drops_ms(0.0, 3000.0), vec![(1000.0, 10.0)]);
         assert!(t.breakpoints(100.0).contains(&1300.0));
+    }
+
+    #[test]
+    fn lookup_ranges_hold_the_same_values() {
+        let mut p = profile();
+        p.curves = vec![crate::model::CurveSection {
+            from_m: 1200.0,
+            to_m: 1700.0,
+            radius_m: 400.0,
+        }];
+        let t = TrackLookup::new(&p);
+        for s in [
+            -5.0, 0.0, 499.0, 500.0, 1200.0, 1499.9, 1500.0, 1700.0, 3000.0, 4e3,
+        ] {
+            let (g, r, lo, hi) = t.gradient_and_radius_with_range(s);
+            assert!(lo <= s && s < hi, "{s}: [{lo}, {hi})");
+            assert_eq!((g, r), (t.gradient_per_mille(s), t.curve_radius_m(s)));
+            let inside = [
+                lo.max(-1e4),
+                0.5 * (lo.max(-1e4) + hi.min(1e4)),
+                hi.min(1e4).next_down(),
+            ];
+            for x in inside {
+                assert_eq!(
+                    (g, r),
+                    (t.gradient_per_mille(x), t.curve_radius_m(x)),
+                    "{s}: {x}"
+                );
+            }
+        }
+        assert_eq!(t.gradient_and_radius_with_range(1499.9).2, 1200.0);
+        assert_eq!(t.gradient_and_radius_with_range(1499.9).3, 1500.0);
     }
 }
