@@ -29,6 +29,11 @@ const MIN_SEGMENT_KM: f64 = 1e-3;
 /// Steps precomputed per scenario (the benches cycle through them).
 const STEPS: usize = 64;
 
+/// Counts the allocations of each timed step (divan prints them beside the times): a
+/// warm-started step must not allocate once the workspaces have grown.
+#[global_allocator]
+static ALLOC: divan::AllocProfiler = divan::AllocProfiler::system();
+
 /// xorshift64* (deterministic scenarios).
 struct Rng(u64);
 

@@ -72,7 +72,7 @@ const NONE: u32 = u32::MAX;
 /// of `two` stamps `g[e]` on (a,a) and (b,b) and `-g[e]` on (a,b) and (b,a); coupling `c`
 /// (rows `ip`, `in`, columns `op`, `on`) stamps `g[two.len() + c]` with signs
 /// (+, -, -, +) on (ip,op), (ip,on), (in,op), (in,on).
-#[derive(Debug, Default, Clone, PartialEq)]
+#[derive(Debug, Default, PartialEq)]
 pub(crate) struct Topology {
     pub node_count: usize,
     pub reference: usize,
@@ -83,6 +83,25 @@ pub(crate) struct Topology {
     /// `two[free.0..free.1]` are devices that may sit inside a chain (trains); the
     /// terminals of every other non-branch element are junctions.
     pub free: (usize, usize),
+}
+
+/// Written out so that `clone_from` reuses the vectors (the derived one allocates new
+/// ones: the cached analysis key is copied whenever the pattern changes).
+impl Clone for Topology {
+    fn clone(&self) -> Self {
+        let mut t = Topology::default();
+        t.clone_from(self);
+        t
+    }
+
+    fn clone_from(&mut self, o: &Self) {
+        self.node_count = o.node_count;
+        self.reference = o.reference;
+        self.two.clone_from(&o.two);
+        self.coupling.clone_from(&o.coupling);
+        self.branches = o.branches;
+        self.free = o.free;
+    }
 }
 
 impl Topology {

@@ -206,7 +206,9 @@ impl SupplySystem {
         net.branches.truncate(self.base.branches.len());
         self.order.clear();
         self.order.extend(0..trains.len());
-        self.order.sort_by(|&a, &b| {
+        // A total order (ties broken by index), so the unstable sort, which needs no
+        // buffer, gives the stable sort's result.
+        self.order.sort_unstable_by(|&a, &b| {
             trains[a]
                 .track
                 .cmp(&trains[b].track)
