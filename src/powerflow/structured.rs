@@ -903,8 +903,7 @@ impl StructuredLu {
     /// [`Self::factor_solve`] (same conventions: `b` indexed by node, its reference entry
     /// zero and left untouched). Fails with [`NeedPivoting::NotFactored`] when there is none for the
     /// current analysis (never factored, the last factorisation failed, or re-analysed).
-    // For chord-Newton steps in solver.rs (not wired in yet).
-    #[cfg_attr(not(test), allow(dead_code))]
+    /// Used for the chord steps of the Newton iteration (solver.rs).
     pub fn solve_factored(&mut self, b: &mut [f64]) -> Result<(), NeedPivoting> {
         if !self.factored || self.too_wide || !self.analysed {
             return Err(NeedPivoting::NotFactored);
@@ -1441,21 +1440,13 @@ mod tests {
         (unk, a)
     }
 
-    /// Solves with the structured LU and checks against the dense LU: a small residual
-    /// (backward stability) and, for a well-conditioned system, the same solution.
-    /// Returns false when the structured LU asked for pivoting.
-    fn check_against_dense(t: &Topology, g: &[f64], leak: f64, rhs: &[f64]) -> bool {
-        let mut lu = StructuredLu::default();
-        lu.analyse(t).expect("front fits");
-        let mut x = rhs.to_vec();
-        x[t.reference] = 0.0;
-        if lu.factor_solve(g, leak, &mut x).is_err() {
-            return false;
-        }
-        assert_eq!(x[t.reference], 0.0);
+    /// Checks a solution `x` of `J x = rhs` (`J` from `g` and `leak`) against the dense
+    /// matrix: a small residual (backward stability) and, where the dense LU solves the
+    /// system, the same solution.
+    fn assert_matches_dense(t: &Topology, g: &[f64], leak: f64, rhs: &[f64], x: &[f64]) {
         let (unk, a) = dense_matrix(t, g, leak);
         let m = a.len();
-        // Residual of the structured solution.
+        // Residual of the solution.
         let (mut res, mut scale) = (0.0f64, 0.0f64);
         let xmax = x.iter().fold(0.0f64, |s, v| s.max(v.abs()));
         for i in 0..t.node_count {
@@ -1503,6 +1494,21 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Solves with the structured LU and checks against the dense LU: a small residual
+    /// (backward stability) and, for a well-conditioned system, the same solution.
+    /// Returns false when the structured LU asked for pivoting.
+    fn check_against_dense(t: &Topology, g: &[f64], leak: f64, rhs: &[f64]) -> bool {
+        let mut lu = StructuredLu::default();
+        lu.analyse(t).expect("front fits");
+        let mut x = rhs.to_vec();
+        x[t.reference] = 0.0;
+        if lu.factor_solve(g, leak, &mut x).is_err() {
+            return false;
+        }
+        assert_eq!(x[t.reference], 0.0);
+        assert_matches_dense(t, g, leak, rhs, &x);
         true
     }
 
@@ -1615,50 +1621,7 @@ mod tests {
         let mut y = rhs2.to_vec();
         y[t.reference] = 0.0;
         lu.solve_factored(&mut y).unwrap();
-        let (unk, a) = dense_matrix(t, g, leak);
-        let m = a.len();
-        let mut d = DenseLu::default();
-        d.set_size(m);
-        let mut vals = vec![0.0; d.value_len()];
-        for r in 0..m {
-            for c in 0..m {
-                vals[d.slot(r, c)] = a[r][c];
-            }
-        }
-        let mut yd: Vec<f64> = (0..t.node_count)
-            .filter(|&i| i != t.reference)
-            .map(|i| rhs2[i])
-            .collect();
-        // Residual of the stored-factor solution, and the dense solution.
-        let ymax = y.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-        let (mut res, mut scale) = (0.0f64, 0.0f64);
-        for i in 0..t.node_count {
-            if unk[i] == usize::MAX {
-                continue;
-            }
-            let (mut s, mut row) = (-rhs2[i], 0.0);
-            for j in 0..t.node_count {
-                if unk[j] != usize::MAX {
-                    s += a[unk[i]][unk[j]] * y[j];
-                    row += a[unk[i]][unk[j]].abs();
-                }
-            }
-            res = res.max(s.abs());
-            scale = scale.max(row * ymax + rhs2[i].abs());
-        }
-        assert!(res <= 1e-9 * scale, "residual {res} vs scale {scale}");
-        if d.solve(&vals, &mut yd).is_ok() {
-            let dmax = yd.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-            for i in 0..t.node_count {
-                if unk[i] != usize::MAX {
-                    let (p, q) = (y[i], yd[unk[i]]);
-                    assert!(
-                        (p - q).abs() <= 1e-6 * dmax.max(1e-300) + 1e-9 * scale,
-                        "{p} vs {q}"
-                    );
-                }
-            }
-        }
+        assert_matches_dense(t, g, leak, rhs2, &y);
     }
 
     proptest! {
