@@ -37,7 +37,9 @@
 //! step reuses the factors of the last Jacobian (a chord step, `chord_steps`): it costs
 //! a forward and backward substitution instead of a factorisation, and on the warm-
 //! started steps of a simulation it replaces the confirming Newton step that the KCL
-//! test would otherwise need.
+//! test would otherwise need. A warm-started solve begins with a chord step on the
+//! factors of the previous solve when the element pattern is unchanged
+//! (`chord_from_previous_solve`): between two timesteps the Jacobian barely moves.
 //!
 //! Voltage collapse (domain.md section 3: scale the demands until a solution exists):
 //! if every direct attempt fails, all motoring demands get a common scale factor,
@@ -92,6 +94,14 @@ pub struct SolverParameters {
     /// study's peak hours 1e-3, 3e-3 and 1e-2 cost the same within 0.3 % of the
     /// instructions (fewer factorisations against more chord steps).
     pub chord_max_drift_rel: f64,
+    /// Warm-started solves begin with a chord step on the factors left by the previous
+    /// solve, when they belong to the same element pattern (the usual case between two
+    /// timesteps: the trains moved a few metres and their demands changed a little).
+    /// Only factors computed during the previous solve are used, and the next step
+    /// factors (stale factors contract too slowly for the KCL test); the step is checked
+    /// like any other. Only the structured LU keeps its factors between solves. On the
+    /// reference study's peak hours: 4.148 G -> 4.010 G instructions.
+    pub chord_from_previous_solve: bool,
     /// Line search always on from this (1-based) iteration.
     pub line_search_from_iteration: usize,
     /// Line search also on when `max |dV|` exceeds this times the reference voltage.
@@ -147,6 +157,7 @@ impl Default for SolverParameters {
             contraction_estimate_max_q: 0.1,
             chord_steps: true,
             chord_max_drift_rel: 3e-3,
+            chord_from_previous_solve: true,
             line_search_from_iteration: 4,
             line_search_large_step_rel: 0.1,
             line_search_armijo: 1e-4,
@@ -763,6 +774,12 @@ struct NewtonState {
     /// Statistics: Newton steps with a new factorisation, chord steps.
     factored_steps: u64,
     chord_steps: u64,
+    /// The next `run` may start with a chord step on the factors already in `Linear`
+    /// (see `SolverParameters::chord_from_previous_solve`).
+    chord_first: bool,
+    /// The last `run` factored a Jacobian (so the factors in `Linear` are at most one
+    /// solve old).
+    factored_last_run: bool,
 }
 
 impl NewtonState {
@@ -877,6 +894,7 @@ impl NewtonState {
         self.other.clear();
         self.other.resize(ndev, Piece::TrIdle);
         self.last_iterations = 0;
+        self.factored_last_run = false;
         prob.evaluate(&mut self.cur);
         if !self.cur.valid {
             return Err(Fail::InvalidStart);
@@ -887,7 +905,8 @@ impl NewtonState {
         let mut prev_full_raw = f64::INFINITY;
         // Summed raw updates since the last factorisation while a chord step may follow
         // (see `SolverParameters::chord_steps`).
-        let mut chord_drift: Option<f64> = None;
+        let mut chord_drift: Option<f64> =
+            (self.chord_first && p.chord_steps && !secant).then_some(0.0);
         let r = prob.net.reference_node;
         for it in 1..=p.max_iterations {
             self.last_iterations = it;
@@ -899,6 +918,7 @@ impl NewtonState {
                 self.chord_steps += 1;
             } else {
                 self.factored_steps += 1;
+                self.factored_last_run = true;
                 chord_drift = None;
                 self.set_jacobian(prob, lin, secant);
                 self.newton_rhs(r);
@@ -996,6 +1016,9 @@ impl NewtonState {
                 _ if !p.chord_steps || secant || !full_step || switched => None,
                 // A chord step that contracts too slowly: factor again.
                 Some(_) if chord && !(q <= p.contraction_estimate_max_q) => None,
+                // The first step, on the previous solve's factors, is followed by a
+                // factorisation: stale factors contract too slowly for the KCL test.
+                Some(_) if chord && it == 1 => None,
                 drift => Some(drift.unwrap_or(0.0) + raw).filter(|&d| d <= chord_drift_max),
             };
             if stall >= p.stall_limit {
@@ -1172,7 +1195,10 @@ impl PowerFlowSolver {
         // warm start fails).
         let mut last_fail = Fail::MaxIterations;
         if let Some(w) = warm_start {
-            match self.attempt(ctx, 1.0, w, false) {
+            self.st.chord_first = ctx.params.chord_from_previous_solve && self.st.factored_last_run;
+            let r = self.attempt(ctx, 1.0, w, false);
+            self.st.chord_first = false;
+            match r {
                 Ok(it) => return self.build_solution(ctx, 1.0, false, it, out),
                 Err(f) => last_fail = f,
             }

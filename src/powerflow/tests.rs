@@ -1128,30 +1128,29 @@ fn moving_trains_step(x0: &[f64], v: &[f64], step: usize) -> (Network, Vec<Train
     double_track(10.0, &xs, &powers)
 }
 
-/// Chord steps (`SolverParameters::chord_steps`) reuse factorisations on a warm-started
-/// sequence and reach the same solutions as Newton steps alone, within the tolerance.
-#[test]
-fn chord_steps_save_factorisations_and_agree_with_newton() {
+/// Runs the warm-started sequence of [`moving_trains`] with `fewer` and `more`: both
+/// reach the same solutions within the tolerance (each checked by `check_solution`),
+/// and `fewer` needs fewer factorisations. Returns the Newton steps of `fewer`
+/// (factored, chord).
+fn assert_fewer_factorisations(fewer: SolverParameters, more: SolverParameters) -> (u64, u64) {
     let (x0, v) = moving_trains(16);
-    let newton_only = SolverParameters {
-        chord_steps: false,
-        ..SolverParameters::default()
-    };
-    let mut chord = PowerFlowSolver::new(SolverParameters::default());
-    let mut newton = PowerFlowSolver::new(newton_only);
+    let mut a_solver = PowerFlowSolver::new(fewer);
+    let mut b_solver = PowerFlowSolver::new(more);
     let (mut a, mut b) = (PowerFlowSolution::default(), PowerFlowSolution::default());
     for step in 0..40 {
         let (net, trains) = moving_trains_step(&x0, &v, step);
         let warm_a = (step > 0).then(|| a.node_voltages_v.clone());
         let warm_b = (step > 0).then(|| b.node_voltages_v.clone());
-        chord
+        a_solver
             .solve_into(&net, &trains, warm_a.as_deref(), &mut a)
             .unwrap();
-        newton
+        b_solver
             .solve_into(&net, &trains, warm_b.as_deref(), &mut b)
             .unwrap();
-        check_solution(&net, &trains, &a, chord.params());
-        assert!(a.max_kcl_residual_a <= chord.params().kcl_tolerance_a);
+        for (sol, solver) in [(&a, &a_solver), (&b, &b_solver)] {
+            check_solution(&net, &trains, sol, solver.params());
+            assert!(sol.max_kcl_residual_a <= solver.params().kcl_tolerance_a);
+        }
         for (x, y) in a.node_voltages_v.iter().zip(&b.node_voltages_v) {
             assert!(
                 (x - y).abs() <= 1e-5 * x.abs().max(1.0),
@@ -1159,14 +1158,46 @@ fn chord_steps_save_factorisations_and_agree_with_newton() {
             );
         }
     }
-    let (factored, chord_steps) = chord.newton_steps();
-    let (newton_factored, none) = newton.newton_steps();
-    assert_eq!(none, 0);
-    assert!(chord_steps > 0, "no chord step taken");
+    let (factored, _) = a_solver.newton_steps();
+    let (more_factored, _) = b_solver.newton_steps();
     assert!(
-        factored < newton_factored,
-        "{factored} factorisations with chord steps, {newton_factored} without"
+        factored < more_factored,
+        "{factored} factorisations against {more_factored}"
     );
+    a_solver.newton_steps()
+}
+
+/// Chord steps (`SolverParameters::chord_steps`) reuse factorisations on a warm-started
+/// sequence and reach the same solutions as Newton steps alone, within the tolerance.
+#[test]
+fn chord_steps_save_factorisations_and_agree_with_newton() {
+    let newton_only = SolverParameters {
+        chord_steps: false,
+        ..SolverParameters::default()
+    };
+    let mut newton = PowerFlowSolver::new(newton_only.clone());
+    let (x0, v) = moving_trains(16);
+    let (net, trains) = moving_trains_step(&x0, &v, 0);
+    newton.solve(&net, &trains, None).unwrap();
+    assert_eq!(
+        newton.newton_steps().1,
+        0,
+        "chord step with chord_steps off"
+    );
+    let (_, chord_steps) = assert_fewer_factorisations(SolverParameters::default(), newton_only);
+    assert!(chord_steps > 0, "no chord step taken");
+}
+
+/// A warm-started solve may begin on the factors of the previous solve
+/// (`SolverParameters::chord_from_previous_solve`): same solutions, fewer
+/// factorisations than chord steps within each solve alone.
+#[test]
+fn chord_from_previous_solve_saves_factorisations() {
+    let within_solve_only = SolverParameters {
+        chord_from_previous_solve: false,
+        ..SolverParameters::default()
+    };
+    assert_fewer_factorisations(SolverParameters::default(), within_solve_only);
 }
 
 /// A simulated sequence on a double-track line: the structured solver, reused through
