@@ -101,18 +101,35 @@ impl SubModel {
     }
 
     /// Current leaving the positive node into the substation (negative while rectifying).
+    #[inline]
     pub fn eval(&self, u: f64) -> Point {
-        let piece = if u < self.e {
-            Piece::SubConducting
+        // The pieces of `piece_eval`, selected once.
+        if u < self.e {
+            Point {
+                i: (u - self.e) / self.rs,
+                g: 1.0 / self.rs,
+                piece: Piece::SubConducting,
+            }
         } else if u <= self.uth {
-            Piece::SubBlocked
+            Point {
+                i: 0.0,
+                g: 0.0,
+                piece: Piece::SubBlocked,
+            }
         } else if u <= self.u_limit {
-            Piece::SubInverting
+            Point {
+                i: (u - self.uth) / self.rs,
+                g: 1.0 / self.rs,
+                piece: Piece::SubInverting,
+            }
         } else {
-            Piece::SubAtLimit
-        };
-        let (i, g) = self.piece_eval(piece, u);
-        Point { i, g, piece }
+            let (i, g) = self.piece_eval(Piece::SubAtLimit, u);
+            Point {
+                i,
+                g,
+                piece: Piece::SubAtLimit,
+            }
+        }
     }
 
     /// Current and slope of one piece's formula at `u` (also outside its range).
@@ -188,20 +205,24 @@ impl ConvModel {
     }
 
     /// Output side at voltage `u`; `None` on a constant-power piece at `u <= u_min`.
+    #[inline]
     pub fn eval(&self, u: f64, u_min: f64) -> Option<Point> {
-        let piece = if u < self.u_lo {
-            Piece::CvFeedLimit
+        // The pieces of `piece_eval`, selected once.
+        let (i, g, piece) = if u < self.u_lo {
+            if u <= u_min {
+                return None;
+            }
+            (-self.pmax / u, self.pmax / (u * u), Piece::CvFeedLimit)
         } else if u <= self.vs {
-            Piece::CvFeed
+            ((u - self.vs) / self.rd, 1.0 / self.rd, Piece::CvFeed)
         } else if u <= self.u_hi {
-            Piece::CvReturn
+            ((u - self.vs) / self.rd, 1.0 / self.rd, Piece::CvReturn)
         } else {
-            Piece::CvReturnLimit
+            if u <= u_min {
+                return None;
+            }
+            (self.pmax / u, -self.pmax / (u * u), Piece::CvReturnLimit)
         };
-        if matches!(piece, Piece::CvFeedLimit | Piece::CvReturnLimit) && u <= u_min {
-            return None;
-        }
-        let (i, g) = self.piece_eval(piece, u);
         Some(Point { i, g, piece })
     }
 
@@ -243,6 +264,16 @@ impl ConvModel {
     }
 }
 
+/// A motoring train at its current limit `imax`.
+#[inline]
+fn current_limited(imax: f64) -> Point {
+    Point {
+        i: imax,
+        g: 0.0,
+        piece: Piece::TrCurrentLimited,
+    }
+}
+
 /// Train model with the (possibly scaled) requested power.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct TrainModel {
@@ -255,12 +286,17 @@ impl TrainModel {
     /// Current leaving the positive node into the train (positive motoring, negative
     /// regenerating). `None` when `u` is outside the domain of a constant-power piece
     /// (`u <= u_min`), where `P / u` is meaningless.
+    #[inline]
     pub fn eval(&self, u: f64, u_min: f64) -> Option<Point> {
+        // The piece of the characteristic at `u` and its `piece_eval` formula, selected
+        // once.
         let l = &self.limits;
-        if self.p > 0.0 {
-            // As `piece_at`, evaluating the characteristic once.
-            let piece = if l.has_traction_derating() {
-                if u <= l.traction_zero_v {
+        let p = self.p;
+        if p > 0.0 {
+            let imax = l.max_traction_current_a;
+            if l.has_traction_derating() {
+                let uz = l.traction_zero_v;
+                if u <= uz {
                     return Some(Point {
                         i: 0.0,
                         g: 0.0,
@@ -268,69 +304,66 @@ impl TrainModel {
                     });
                 }
                 if u < l.traction_full_v {
-                    Piece::TrDerated
-                } else {
-                    Piece::TrFull
+                    let k = p / (l.traction_full_v - uz);
+                    let i = k * (1.0 - uz / u);
+                    if i > imax {
+                        return Some(current_limited(imax));
+                    }
+                    return Some(Point {
+                        i,
+                        g: k * uz / (u * u),
+                        piece: Piece::TrDerated,
+                    });
                 }
-            } else {
-                Piece::TrFull
-            };
-            let (i, g) = self.piece_eval(piece, u);
-            if i > l.max_traction_current_a {
-                return Some(Point {
-                    i: l.max_traction_current_a,
-                    g: 0.0,
-                    piece: Piece::TrCurrentLimited,
-                });
             }
-            if piece == Piece::TrFull && u <= u_min {
+            let i = p / u;
+            if i > imax {
+                return Some(current_limited(imax));
+            }
+            if u <= u_min {
                 return None;
             }
-            return Some(Point { i, g, piece });
+            return Some(Point {
+                i,
+                g: -p / (u * u),
+                piece: Piece::TrFull,
+            });
         }
-        let piece = self.piece_at(u);
-        if piece == Piece::RgFull && u <= u_min {
-            return None;
-        }
-        let (i, g) = self.piece_eval(piece, u);
-        Some(Point { i, g, piece })
-    }
-
-    fn piece_at(&self, u: f64) -> Piece {
-        let l = &self.limits;
-        if self.p > 0.0 {
-            let derated = if l.has_traction_derating() {
-                if u <= l.traction_zero_v {
-                    return Piece::TrCutOff;
+        if p < 0.0 {
+            let us = l.regen_curtail_start_v;
+            // `has_regen_curtailment` (a finite start voltage).
+            if us.abs() < f64::INFINITY {
+                let ue = l.regen_curtail_end_v;
+                if u >= ue {
+                    return Some(Point {
+                        i: 0.0,
+                        g: 0.0,
+                        piece: Piece::RgZero,
+                    });
                 }
-                u < l.traction_full_v
-            } else {
-                false
-            };
-            let piece = if derated {
-                Piece::TrDerated
-            } else {
-                Piece::TrFull
-            };
-            let (i, _) = self.piece_eval(piece, u);
-            if i > l.max_traction_current_a {
-                Piece::TrCurrentLimited
-            } else {
-                piece
-            }
-        } else if self.p < 0.0 {
-            if l.has_regen_curtailment() {
-                if u >= l.regen_curtail_end_v {
-                    return Piece::RgZero;
-                }
-                if u > l.regen_curtail_start_v {
-                    return Piece::RgCurtailed;
+                if u > us {
+                    let k = -p / (ue - us);
+                    return Some(Point {
+                        i: -k * (ue / u - 1.0),
+                        g: k * ue / (u * u),
+                        piece: Piece::RgCurtailed,
+                    });
                 }
             }
-            Piece::RgFull
-        } else {
-            Piece::TrIdle
+            if u <= u_min {
+                return None;
+            }
+            return Some(Point {
+                i: p / u,
+                g: -p / (u * u),
+                piece: Piece::RgFull,
+            });
         }
+        Some(Point {
+            i: 0.0,
+            g: 0.0,
+            piece: Piece::TrIdle,
+        })
     }
 
     /// Current and slope of one piece's formula at `u`.

@@ -555,16 +555,26 @@ struct ConvIn {
     g_x: f64,
 }
 
+/// Point of a device whose characteristic is undefined at the iterate (or not yet
+/// evaluated).
+const IDLE_POINT: Point = Point {
+    i: 0.0,
+    g: 0.0,
+    piece: Piece::TrIdle,
+};
+
 /// Immutable description of one Newton problem (network, trains, scaled models).
 struct Problem<'a> {
     net: &'a Network,
-    trains: &'a [TrainInjection],
     subs: &'a [SubModel],
     tms: &'a [TrainModel],
     convs: &'a [ConvModel],
     params: &'a SolverParameters,
     /// Branch conductances `1 / R`.
     gb: &'a [f64],
+    /// Element terminals in the order of [`Linear`] (`Topology::two`): branches,
+    /// substations, trains, converter outputs, converter inputs.
+    two: &'a [[u32; 2]],
     v_ref: f64,
     /// Bound on |device voltage| (see `voltage_cap`).
     u_cap: f64,
@@ -572,17 +582,8 @@ struct Problem<'a> {
 
 impl Problem<'_> {
     fn dev_nodes(&self, k: usize) -> (usize, usize) {
-        let (ns, nt) = (self.subs.len(), self.tms.len());
-        if k < ns {
-            let s = &self.net.substations[k];
-            (s.pos_node, s.neg_node)
-        } else if k < ns + nt {
-            let t = &self.trains[k - ns];
-            (t.pos_node, t.neg_node)
-        } else {
-            let c = &self.net.converters[k - ns - nt];
-            (c.output_pos_node, c.output_neg_node)
-        }
+        let [a, b] = self.two[self.gb.len() + k];
+        (a as usize, b as usize)
     }
 
     fn piece_slope(&self, k: usize, piece: Piece, u: f64) -> f64 {
@@ -599,73 +600,112 @@ impl Problem<'_> {
     /// Fills `e.f`, `e.pts`, `e.merit`, `e.max_f`, `e.valid` from `e.v`.
     fn evaluate(&self, e: &mut Eval) {
         let net = self.net;
+        let n = net.node_count;
         let r = net.reference_node;
         let leak = self.params.leakage_conductance_s;
         let umin = self.params.min_train_voltage_v;
-        e.f.resize(net.node_count, 0.0);
-        e.pts.clear();
-        e.cin.clear();
-        e.valid = true;
-        e.out_of_box = false;
         let cap = self.u_cap;
-        let mut leak_sum = 0.0;
-        for (i, (fi, &vi)) in e.f.iter_mut().zip(&e.v).enumerate() {
-            let c = if i == r { 0.0 } else { leak * vi };
-            *fi = c;
-            leak_sum += c;
+        let (ns, nt, nc) = (self.subs.len(), self.tms.len(), self.convs.len());
+        let nb = self.gb.len();
+        let ndev = ns + nt + nc;
+        e.f.resize(n, 0.0);
+        e.pts.resize(ndev, IDLE_POINT);
+        e.cin.resize(nc, ConvIn::default());
+        let v = &e.v[..n];
+        let f = &mut e.f[..n];
+        // Element terminals: branches, substations, trains, converter outputs, converter
+        // inputs (see `fill_topology`).
+        let br_nodes = &self.two[..nb];
+        let mut valid = true;
+        // Largest |device voltage| (NaN ignored): some device is out of the box iff it
+        // exceeds `cap`.
+        let mut umax = 0.0f64;
+        let mut track = |u: f64| {
+            let a = u.abs();
+            umax = if a > umax { a } else { umax };
+        };
+        // Leakage to the reference: every node but the reference, summed in node order
+        // into the reference row (the reference's own term is 0).
+        for (fi, &vi) in f.iter_mut().zip(v) {
+            *fi = leak * vi;
         }
-        e.f[r] -= leak_sum;
-        for (b, &g) in net.branches.iter().zip(self.gb) {
-            let c = (e.v[b.from] - e.v[b.to]) * g;
-            e.f[b.from] += c;
-            e.f[b.to] -= c;
+        let (below, above) = f.split_at(r);
+        let leak_sum = above[1..]
+            .iter()
+            .fold(below.iter().fold(0.0, |s, &c| s + c), |s, &c| s + c);
+        f[r] = 0.0 - leak_sum;
+        // Branches in order, two per loop step.
+        for (ab2, g2) in br_nodes.chunks_exact(2).zip(self.gb.chunks_exact(2)) {
+            for (&[a, b], &g) in ab2.iter().zip(g2) {
+                let (a, b) = (a as usize, b as usize);
+                let c = (v[a] - v[b]) * g;
+                f[a] += c;
+                f[b] -= c;
+            }
         }
-        for (s, m) in net.substations.iter().zip(self.subs) {
-            let u = e.v[s.pos_node] - e.v[s.neg_node];
-            e.out_of_box |= u.abs() > cap;
-            let pt = m.eval(u);
-            e.f[s.pos_node] += pt.i;
-            e.f[s.neg_node] -= pt.i;
-            e.pts.push(pt);
+        let odd = nb & !1;
+        for (&[a, b], &g) in br_nodes[odd..].iter().zip(&self.gb[odd..]) {
+            let (a, b) = (a as usize, b as usize);
+            let c = (v[a] - v[b]) * g;
+            f[a] += c;
+            f[b] -= c;
         }
-        for (t, m) in self.trains.iter().zip(self.tms) {
-            let u = e.v[t.pos_node] - e.v[t.neg_node];
-            e.out_of_box |= u.abs() > cap;
+        let sub_nodes = &self.two[nb..nb + ns];
+        for ((&[a, b], m), pt) in sub_nodes.iter().zip(self.subs).zip(&mut e.pts[..ns]) {
+            let (a, b) = (a as usize, b as usize);
+            let u = v[a] - v[b];
+            track(u);
+            let p = m.eval(u);
+            f[a] += p.i;
+            f[b] -= p.i;
+            *pt = p;
+        }
+        let tr_nodes = &self.two[nb + ns..nb + ns + nt];
+        for ((&[a, b], m), pt) in tr_nodes.iter().zip(self.tms).zip(&mut e.pts[ns..ns + nt]) {
+            let (a, b) = (a as usize, b as usize);
+            let u = v[a] - v[b];
+            track(u);
             match m.eval(u, umin) {
-                Some(pt) => {
-                    e.f[t.pos_node] += pt.i;
-                    e.f[t.neg_node] -= pt.i;
-                    e.pts.push(pt);
+                Some(p) => {
+                    f[a] += p.i;
+                    f[b] -= p.i;
+                    *pt = p;
                 }
                 None => {
-                    e.valid = false;
-                    e.pts.push(Point {
-                        i: 0.0,
-                        g: 0.0,
-                        piece: Piece::TrIdle,
-                    });
+                    valid = false;
+                    *pt = IDLE_POINT;
                 }
             }
         }
-        for (c, m) in net.converters.iter().zip(self.convs) {
-            let uo = e.v[c.output_pos_node] - e.v[c.output_neg_node];
-            let ui = e.v[c.input_pos_node] - e.v[c.input_neg_node];
-            e.out_of_box |= uo.abs() > cap || ui.abs() > cap;
-            let Some(pt) = m.eval(uo, umin) else {
-                e.valid = false;
-                e.pts.push(Point {
+        let cvo_nodes = &self.two[nb + ns + nt..nb + ndev];
+        let cvi_nodes = &self.two[nb + ndev..nb + ndev + nc];
+        for ((((&[op, on], &[ip, ineg]), m), pt), cin) in cvo_nodes
+            .iter()
+            .zip(cvi_nodes)
+            .zip(self.convs)
+            .zip(&mut e.pts[ns + nt..])
+            .zip(&mut e.cin)
+        {
+            let (op, on, ip, ineg) = (op as usize, on as usize, ip as usize, ineg as usize);
+            let uo = v[op] - v[on];
+            let ui = v[ip] - v[ineg];
+            track(uo);
+            track(ui);
+            let Some(p) = m.eval(uo, umin) else {
+                valid = false;
+                *pt = Point {
                     i: 0.0,
                     g: 0.0,
                     piece: Piece::CvFeed,
-                });
-                e.cin.push(ConvIn::default());
+                };
+                *cin = ConvIn::default();
                 continue;
             };
-            e.f[c.output_pos_node] += pt.i;
-            e.f[c.output_neg_node] -= pt.i;
-            e.pts.push(pt);
+            f[op] += p.i;
+            f[on] -= p.i;
+            *pt = p;
             // Input side: constant power P_in(u_out), i_in = P_in / u_in.
-            let (p_in, dp_in) = m.input_power(pt.piece, uo);
+            let (p_in, dp_in) = m.input_power(p.piece, uo);
             let ci = if ui > umin {
                 ConvIn {
                     i: p_in / ui,
@@ -673,23 +713,26 @@ impl Problem<'_> {
                     g_x: dp_in / ui,
                 }
             } else {
-                e.valid &= p_in == 0.0;
+                valid &= p_in == 0.0;
                 ConvIn::default()
             };
-            e.f[c.input_pos_node] += ci.i;
-            e.f[c.input_neg_node] -= ci.i;
-            e.cin.push(ci);
+            f[ip] += ci.i;
+            f[ineg] -= ci.i;
+            *cin = ci;
         }
         // Squared residual over the unknowns (the reference row excluded), largest
         // residual over all nodes.
-        let fr = std::mem::replace(&mut e.f[r], 0.0);
-        let mut merit = sum_sq(&e.f);
-        let max_f = max_abs(&e.f, 0.0).max(fr.abs());
-        e.f[r] = fr;
-        if !(merit.is_finite() && e.valid && !e.out_of_box) {
-            e.valid = false;
+        let oob = umax > cap;
+        let fr = std::mem::replace(&mut f[r], 0.0);
+        let mut merit = sum_sq(f);
+        let max_f = max_abs(f, 0.0).max(fr.abs());
+        f[r] = fr;
+        if !(merit.is_finite() && valid && !oob) {
+            valid = false;
             merit = f64::INFINITY;
         }
+        e.valid = valid;
+        e.out_of_box = oob;
         e.merit = merit;
         e.max_f = max_f;
     }
@@ -769,28 +812,36 @@ impl NewtonState {
     /// Evaluates `cur.v + alpha d` into `trial` (`d` is 0 at the reference).
     fn trial_at(&mut self, prob: &Problem, alpha: f64) {
         let t = &mut self.trial;
-        t.v.clear();
-        t.v.extend(self.cur.v.iter().zip(&self.d).map(|(&v, &d)| v + alpha * d));
+        t.v.resize(self.cur.v.len(), 0.0);
+        for ((tv, &v), &d) in t.v.iter_mut().zip(&self.cur.v).zip(&self.d) {
+            *tv = v + alpha * d;
+        }
         prob.evaluate(t);
     }
 
     /// Applies the kink-stepping limiters of every device to the step `self.d`.
     fn dead_zone_cap(&self, prob: &Problem, mut alpha: f64) -> f64 {
-        let du_of = |node: usize| self.d[node];
         let tol = prob.params.kink_tolerance_rel;
-        for (t, m) in prob.trains.iter().zip(prob.tms) {
-            let u = self.cur.v[t.pos_node] - self.cur.v[t.neg_node];
-            let du = du_of(t.pos_node) - du_of(t.neg_node);
+        let n = self.cur.v.len();
+        let (v, d) = (&self.cur.v[..n], &self.d[..n]);
+        let (ns, nt) = (prob.subs.len(), prob.tms.len());
+        let dev = &prob.two[prob.gb.len()..];
+        let (sub_nodes, rest) = dev.split_at(ns);
+        let (tr_nodes, cvo_nodes) = rest.split_at(nt);
+        let ud = |[a, b]: [u32; 2]| {
+            let (a, b) = (a as usize, b as usize);
+            (v[a] - v[b], d[a] - d[b])
+        };
+        for (&ab, m) in tr_nodes.iter().zip(prob.tms) {
+            let (u, du) = ud(ab);
             alpha = m.dead_zone_cap(u, du, alpha, tol);
         }
-        for (s, m) in prob.net.substations.iter().zip(prob.subs) {
-            let u = self.cur.v[s.pos_node] - self.cur.v[s.neg_node];
-            let du = du_of(s.pos_node) - du_of(s.neg_node);
+        for (&ab, m) in sub_nodes.iter().zip(prob.subs) {
+            let (u, du) = ud(ab);
             alpha = m.limit_entry_cap(u, du, alpha, tol * (m.u_limit - m.uth).max(1.0));
         }
-        for (c, m) in prob.net.converters.iter().zip(prob.convs) {
-            let u = self.cur.v[c.output_pos_node] - self.cur.v[c.output_neg_node];
-            let du = du_of(c.output_pos_node) - du_of(c.output_neg_node);
+        for (&ab, m) in cvo_nodes.iter().zip(prob.convs) {
+            let (u, du) = ud(ab);
             alpha = m.limit_entry_cap(u, du, alpha, tol);
         }
         alpha
@@ -798,8 +849,10 @@ impl NewtonState {
 
     /// `d = -f` (0 at the reference `r`): the right-hand side of the Newton system.
     fn newton_rhs(&mut self, r: usize) {
-        self.d.clear();
-        self.d.extend(self.cur.f.iter().map(|&f| -f));
+        self.d.resize(self.cur.f.len(), 0.0);
+        for (d, &f) in self.d.iter_mut().zip(&self.cur.f) {
+            *d = -f;
+        }
         self.d[r] = 0.0;
     }
 
@@ -807,15 +860,21 @@ impl NewtonState {
     /// secant conductances applied) into `lin`.
     fn set_jacobian(&self, prob: &Problem, lin: &mut Linear, secant: bool) {
         let p = prob.params;
+        let relax = p.max_switches_before_relax;
         let ndev = prob.subs.len() + prob.tms.len() + prob.convs.len();
         let nc0 = prob.subs.len() + prob.tms.len();
-        for k in 0..ndev {
-            let pt = self.cur.pts[k];
+        let dev0 = lin.dev0;
+        let devs = self.cur.pts[..ndev]
+            .iter()
+            .zip(&self.switches[..ndev])
+            .zip(&self.other[..ndev])
+            .zip(&mut lin.g[dev0..dev0 + ndev]);
+        for (k, (((pt, &sw), &other), gk)) in devs.enumerate() {
             let mut g = pt.g;
-            if self.switches[k] > p.max_switches_before_relax && self.other[k] != pt.piece {
+            if sw > relax && other != pt.piece {
                 let (a, b) = prob.dev_nodes(k);
                 let u = self.cur.v[a] - self.cur.v[b];
-                let g2 = prob.piece_slope(k, self.other[k], u);
+                let g2 = prob.piece_slope(k, other, u);
                 if g2.is_finite() {
                     g = 0.5 * (g + g2);
                 }
@@ -827,7 +886,7 @@ impl NewtonState {
                 let u = self.cur.v[a] - self.cur.v[b];
                 g = if u > 0.0 { (pt.i / u).max(0.0) } else { 0.0 };
             }
-            lin.set_device(k, g);
+            *gk = g;
         }
         for (c, ci) in self.cur.cin.iter().enumerate() {
             let mut g_in = ci.g_in;
@@ -959,11 +1018,15 @@ impl NewtonState {
                 stall = 0;
             }
             let mut switched = false;
-            for k in 0..ndev {
-                let (old, new) = (self.cur.pts[k].piece, self.trial.pts[k].piece);
-                if old != new {
-                    self.switches[k] += 1;
-                    self.other[k] = old;
+            let devs = self.cur.pts[..ndev]
+                .iter()
+                .zip(&self.trial.pts[..ndev])
+                .zip(&mut self.switches[..ndev])
+                .zip(&mut self.other[..ndev]);
+            for (((old, new), sw), other) in devs {
+                if old.piece != new.piece {
+                    *sw += 1;
+                    *other = old.piece;
                     switched = true;
                 }
             }
@@ -1022,6 +1085,8 @@ pub struct PowerFlowSolver {
     convs: Vec<ConvModel>,
     /// Branch conductances of the current network.
     gb: Vec<f64>,
+    /// Element terminals of the current network (a copy of the topology's).
+    two: Vec<[u32; 2]>,
     /// Flat start of the current network (computed only when needed).
     flat: Vec<f64>,
     lo_v: Vec<f64>,
@@ -1139,6 +1204,8 @@ impl PowerFlowSolver {
         self.lin.prepare(net, trains, &params);
         self.gb.clear();
         self.gb.extend_from_slice(self.lin.branch_g());
+        self.two.clear();
+        self.two.extend_from_slice(&self.lin.topo.two);
         self.subs.clear();
         self.subs
             .extend(net.substations.iter().map(|s| SubModel::new(&s.kind)));
@@ -1147,17 +1214,20 @@ impl PowerFlowSolver {
         let v_ref = reference_voltage(net, trains);
         let u_cap = voltage_cap(net, trains) * params.voltage_box_factor;
         let gb = std::mem::take(&mut self.gb);
+        let two = std::mem::take(&mut self.two);
         let mut ctx = Ctx {
             net,
             trains,
             params: &params,
             gb: &gb,
+            two: &two,
             v_ref,
             u_cap,
             total: 0,
         };
         let r = self.solve_ctx(&mut ctx, warm_start, out);
         self.gb = gb;
+        self.two = two;
         r
     }
 
@@ -1624,6 +1694,8 @@ struct Ctx<'a> {
     params: &'a SolverParameters,
     /// Branch conductances `1 / R`.
     gb: &'a [f64],
+    /// Element terminals (see `Problem::two`).
+    two: &'a [[u32; 2]],
     v_ref: f64,
     u_cap: f64,
     /// Newton iterations of all attempts so far.
@@ -1639,12 +1711,12 @@ impl<'a> Ctx<'a> {
     ) -> Problem<'b> {
         Problem {
             net: self.net,
-            trains: self.trains,
             subs,
             tms,
             convs,
             params: self.params,
             gb: self.gb,
+            two: self.two,
             v_ref: self.v_ref,
             u_cap: self.u_cap,
         }
