@@ -435,6 +435,21 @@ mod tests {
         TrainElectricalLimits::for_nominal(1500.0).with_max_traction_current_a(3000.0)
     }
 
+    /// A 1700 V, 2.5 MW converter with 0.02 ohm droop and 96 % efficiency.
+    fn converter() -> ConvModel {
+        ConvModel::new(&Converter {
+            id: "C".into(),
+            input_pos_node: 1,
+            input_neg_node: 0,
+            output_pos_node: 2,
+            output_neg_node: 0,
+            set_point_v: 1700.0,
+            droop_ohm: 0.02,
+            max_power_w: 2.5e6,
+            efficiency: 0.96,
+        })
+    }
+
     /// Every characteristic is continuous at its kinks and its slope matches a finite
     /// difference inside each piece.
     #[test]
@@ -531,22 +546,72 @@ mod tests {
         assert!((pdc * 0.95 - 2e6).abs() < 1e-6);
     }
 
+    /// `eval` selects a piece and applies its formula inline (it is the residual's hot
+    /// path): the result must be exactly that of `piece_eval` for the selected piece, for
+    /// every device kind, at voltages across all the kinks.
+    #[test]
+    fn eval_is_piece_eval_of_its_piece() {
+        let subs = [
+            SubModel::new(&SubstationKind::Reversible {
+                no_load_v: 1650.0,
+                internal_resistance_ohm: 0.03,
+                inversion_threshold_v: 1700.0,
+                max_inversion_power_w: 2e6,
+                inversion_efficiency: 0.95,
+            }),
+            SubModel::new(&SubstationKind::Diode {
+                no_load_v: 1650.0,
+                internal_resistance_ohm: 0.03,
+            }),
+        ];
+        // No derating (`traction_full_v` 0), no curtailment (infinite start).
+        let flat = TrainElectricalLimits {
+            traction_full_v: 0.0,
+            regen_curtail_start_v: f64::INFINITY,
+            ..lim()
+        };
+        assert!(!flat.has_traction_derating() && !flat.has_regen_curtailment());
+        assert!(lim().has_traction_derating() && lim().has_regen_curtailment());
+        let trains: Vec<TrainModel> = [4e6, 1e6, 0.0, -1e6, -3e6]
+            .iter()
+            .flat_map(|&p| [lim(), flat].map(|limits| TrainModel { p, limits }))
+            .collect();
+        let conv = converter();
+        let same = |a: (f64, f64), b: (f64, f64)| {
+            a.0.to_bits() == b.0.to_bits() && a.1.to_bits() == b.1.to_bits()
+        };
+        let mut u = 0.5;
+        while u < 2500.0 {
+            for s in &subs {
+                let p = s.eval(u);
+                assert!(same((p.i, p.g), s.piece_eval(p.piece, u)), "sub at {u}");
+            }
+            for t in &trains {
+                if let Some(p) = t.eval(u, 1.0) {
+                    assert!(
+                        same((p.i, p.g), t.piece_eval(p.piece, u)),
+                        "train {} at {u}: {:?}",
+                        t.p,
+                        p.piece
+                    );
+                }
+            }
+            if let Some(p) = conv.eval(u, 1.0) {
+                assert!(
+                    same((p.i, p.g), conv.piece_eval(p.piece, u)),
+                    "converter at {u}"
+                );
+            }
+            u += 0.73;
+        }
+    }
+
     /// The converter's output characteristic is continuous at its kinks (the limit
     /// voltages and V_set), the slopes match finite differences, the power at the limit
     /// voltages equals the limit, and the input power follows the efficiency law.
     #[test]
     fn converter_characteristic() {
-        let c = ConvModel::new(&Converter {
-            id: "C".into(),
-            input_pos_node: 1,
-            input_neg_node: 0,
-            output_pos_node: 2,
-            output_neg_node: 0,
-            set_point_v: 1700.0,
-            droop_ohm: 0.02,
-            max_power_w: 2.5e6,
-            efficiency: 0.96,
-        });
+        let c = converter();
         for &k in &[c.u_lo, c.vs, c.u_hi] {
             let (a, b) = (
                 c.eval(k - 1e-9, 1.0).unwrap(),
