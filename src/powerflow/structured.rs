@@ -878,20 +878,20 @@ impl StructuredLu {
             self.front[i][t] = 0.0;
         }
         let an = analysis!(self);
-        let r = factor_solve(
-            &an,
-            g,
-            leak,
-            &mut self.front,
-            Factors {
-                upper: &mut self.upper,
-                lower: &mut self.lower,
-                inv_piv: &mut self.inv_piv,
-                pf: &mut self.pair_factors,
-                pr: &mut self.pair_rhs,
-            },
-            b,
-        );
+        let fa = Factors {
+            upper: &mut self.upper,
+            lower: &mut self.lower,
+            inv_piv: &mut self.inv_piv,
+            pf: &mut self.pair_factors,
+            pr: &mut self.pair_rhs,
+        };
+        // Without converter couplings the matrix is symmetric (every other element stamps
+        // symmetrically): the front then holds its upper triangle only.
+        let r = if an.cpl.is_empty() {
+            factor_solve::<true>(&an, g, leak, &mut self.front, fa, b)
+        } else {
+            factor_solve::<false>(&an, g, leak, &mut self.front, fa, b)
+        };
         if r.is_err() {
             self.front.fill([0.0; STRIDE]);
         }
@@ -963,8 +963,9 @@ struct Factors<'a> {
 
 /// Numeric factorisation with forward substitution, then backward substitution (free
 /// functions over slices, so that the compiler knows the front does not alias the
-/// analysis).
-fn factor_solve(
+/// analysis). `SYM`: the matrix is symmetric and the front holds only its upper
+/// triangle (entry of slots x, y at `[min][max]`), which halves the Schur updates.
+fn factor_solve<const SYM: bool>(
     an: &Analysis,
     g: &[f64],
     leak: f64,
@@ -977,7 +978,7 @@ fn factor_solve(
         if item & LADDER != 0 {
             let li = (item & !LADDER) as usize;
             let l = &an.ladders[li];
-            ladder_forward(
+            ladder_forward::<SYM>(
                 l,
                 an.ladder_slots[li],
                 an.pairs,
@@ -991,7 +992,7 @@ fn factor_solve(
             )?;
         } else {
             let k = item as usize;
-            assemble(an, k, g, f);
+            assemble::<SYM>(an, k, g, f);
             let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
             let step = Step {
                 p: sl(an.piv[k]),
@@ -1001,17 +1002,17 @@ fn factor_solve(
             };
             let (lo, up) = (&mut fa.lower[n0..n1], &mut fa.upper[n0..n1]);
             fa.inv_piv[k] = match n1 - n0 {
-                1 => eliminate::<1>(&step, leak, f, lo, up, b),
-                2 => eliminate::<2>(&step, leak, f, lo, up, b),
-                3 => eliminate::<3>(&step, leak, f, lo, up, b),
-                4 => eliminate::<4>(&step, leak, f, lo, up, b),
-                5 => eliminate::<5>(&step, leak, f, lo, up, b),
-                6 => eliminate::<6>(&step, leak, f, lo, up, b),
-                7 => eliminate::<7>(&step, leak, f, lo, up, b),
-                8 => eliminate::<8>(&step, leak, f, lo, up, b),
-                9 => eliminate::<9>(&step, leak, f, lo, up, b),
-                10 => eliminate::<10>(&step, leak, f, lo, up, b),
-                _ => eliminate_any(&step, leak, f, lo, up, b),
+                1 => eliminate::<1, SYM>(&step, leak, f, lo, up, b),
+                2 => eliminate::<2, SYM>(&step, leak, f, lo, up, b),
+                3 => eliminate::<3, SYM>(&step, leak, f, lo, up, b),
+                4 => eliminate::<4, SYM>(&step, leak, f, lo, up, b),
+                5 => eliminate::<5, SYM>(&step, leak, f, lo, up, b),
+                6 => eliminate::<6, SYM>(&step, leak, f, lo, up, b),
+                7 => eliminate::<7, SYM>(&step, leak, f, lo, up, b),
+                8 => eliminate::<8, SYM>(&step, leak, f, lo, up, b),
+                9 => eliminate::<9, SYM>(&step, leak, f, lo, up, b),
+                10 => eliminate::<10, SYM>(&step, leak, f, lo, up, b),
+                _ => eliminate_any::<SYM>(&step, leak, f, lo, up, b),
             }?;
         }
     }
@@ -1057,16 +1058,21 @@ fn dot_sub<const D: usize>(mut s: f64, u: &[f64], x: &[u32], b: &[f64]) -> f64 {
     s
 }
 
-/// Assembles the elements of scalar step `k` into the front.
+/// Assembles the elements of scalar step `k` into the front (the upper triangle when
+/// `SYM`; an element's two terminals never share a slot).
 #[inline(always)]
-fn assemble(an: &Analysis, k: usize, g: &[f64], f: &mut Front64) {
+fn assemble<const SYM: bool>(an: &Analysis, k: usize, g: &[f64], f: &mut Front64) {
     for a in &an.asm[an.asm_off[k] as usize..an.asm_off[k + 1] as usize] {
         let gv = g[a.g as usize];
         let (sa, sb) = (sl(a.sa), sl(a.sb));
         f[sa][sa] += gv;
         f[sb][sb] += gv;
-        f[sa][sb] -= gv;
-        f[sb][sa] -= gv;
+        if SYM {
+            f[sa.min(sb)][sa.max(sb)] -= gv;
+        } else {
+            f[sa][sb] -= gv;
+            f[sb][sa] -= gv;
+        }
     }
     for c in &an.cpl[an.cpl_off[k] as usize..an.cpl_off[k + 1] as usize] {
         let gv = g[c.g as usize];
@@ -1089,9 +1095,10 @@ struct Step<'a> {
 /// Eliminates the pivot of `st` with exactly `D` fill neighbours (unrolled): takes its
 /// row (`up`) and column scaled by the inverse pivot (`lo`) out of the front, applies
 /// the forward substitution to `b` and the rank-one Schur update to the front. Returns
-/// the inverse pivot.
+/// the inverse pivot. `SYM`: the column is the row; the neighbour slots ascend, so the
+/// update of the upper triangle is `f[s_j][s_i]` for `i >= j`.
 #[inline(always)]
-fn eliminate<const D: usize>(
+fn eliminate<const D: usize, const SYM: bool>(
     st: &Step,
     leak: f64,
     f: &mut Front64,
@@ -1108,13 +1115,24 @@ fn eliminate<const D: usize>(
     f[p][p] = 0.0;
     let (mut l, mut u) = ([0.0f64; D], [0.0f64; D]);
     let (mut lsum, mut usum) = (0.0f64, 0.0f64);
-    for i in 0..D {
-        l[i] = f[s[i]][p];
-        u[i] = f[p][s[i]];
-        f[s[i]][p] = 0.0;
-        f[p][s[i]] = 0.0;
-        lsum += l[i].abs();
-        usum += u[i].abs();
+    if SYM {
+        for i in 0..D {
+            let e = &mut f[s[i].min(p)][s[i].max(p)];
+            u[i] = *e;
+            *e = 0.0;
+            usum += u[i].abs();
+        }
+        l = u;
+        lsum = usum;
+    } else {
+        for i in 0..D {
+            l[i] = f[s[i]][p];
+            u[i] = f[p][s[i]];
+            f[s[i]][p] = 0.0;
+            f[p][s[i]] = 0.0;
+            lsum += l[i].abs();
+            usum += u[i].abs();
+        }
     }
     let inv = pivot_inverse(piv, lsum, usum)?;
     let y = b[st.piv_var];
@@ -1126,7 +1144,7 @@ fn eliminate<const D: usize>(
     *lo = l;
     for j in 0..D {
         let row = &mut f[s[j]];
-        for i in 0..D {
+        for i in if SYM { j } else { 0 }..D {
             row[s[i]] -= l[j] * u[i];
         }
     }
@@ -1134,7 +1152,7 @@ fn eliminate<const D: usize>(
 }
 
 /// [`eliminate`] for any number of fill neighbours.
-fn eliminate_any(
+fn eliminate_any<const SYM: bool>(
     st: &Step,
     leak: f64,
     f: &mut Front64,
@@ -1148,10 +1166,16 @@ fn eliminate_any(
     let (mut lsum, mut usum) = (0.0f64, 0.0f64);
     for ((&s, lc), ur) in st.slots.iter().zip(lo.iter_mut()).zip(up.iter_mut()) {
         let s = sl(s);
-        *lc = f[s][p];
-        *ur = f[p][s];
-        f[s][p] = 0.0;
-        f[p][s] = 0.0;
+        if SYM {
+            let e = &mut f[s.min(p)][s.max(p)];
+            (*lc, *ur) = (*e, *e);
+            *e = 0.0;
+        } else {
+            *lc = f[s][p];
+            *ur = f[p][s];
+            f[s][p] = 0.0;
+            f[p][s] = 0.0;
+        }
         lsum += lc.abs();
         usum += ur.abs();
     }
@@ -1161,9 +1185,10 @@ fn eliminate_any(
         *l *= inv;
         b[x as usize] -= *l * y;
     }
-    for (&sj, &l) in st.slots.iter().zip(lo.iter()) {
+    for (j, (&sj, &l)) in st.slots.iter().zip(lo.iter()).enumerate() {
         let row = &mut f[sl(sj)];
-        for (&si, &u) in st.slots.iter().zip(up.iter()) {
+        let from = if SYM { j } else { 0 };
+        for (&si, &u) in st.slots[from..].iter().zip(&up[from..]) {
             row[sl(si)] -= l * u;
         }
     }
@@ -1189,7 +1214,7 @@ fn pivot_inverse(piv: f64, lsum: f64, usum: f64) -> Result<f64, NeedPivoting> {
 /// diagonal of the conductors to the next pair) and `v = M^-1 b`.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn ladder_forward(
+fn ladder_forward<const SYM: bool>(
     l: &Ladder,
     slots: [u8; 4],
     pairs: &[Pair],
@@ -1271,23 +1296,29 @@ fn ladder_forward(
     // Scatter: A block, A-B coupling (A rows: S^T of the last pair over G, i.e. the
     // transpose of the B rows), B block (own conductor stamps minus the fill).
     let [sa_c, sa_r, sb_c, sb_r] = slots.map(sl);
-    f[sa_c][sa_c] += q11;
-    f[sa_c][sa_r] += q12;
-    f[sa_r][sa_c] += q12;
-    f[sa_r][sa_r] += q22;
     // Eliminating the last pair leaves (P - G H) z_B + G W z_A = b_B + G v on the B rows
     // (P: the closing conductors' own stamps), and the transpose coupling on the A rows.
-    f[sb_c][sa_c] += s11;
-    f[sb_c][sa_r] += s12;
-    f[sb_r][sa_c] += s21;
-    f[sb_r][sa_r] += s22;
-    f[sa_c][sb_c] += s11;
-    f[sa_r][sb_c] += s12;
-    f[sa_c][sb_r] += s21;
-    f[sa_r][sb_r] += s22;
+    // Each off-diagonal value goes to (x, y) and (y, x): both land on the diagonal when
+    // two ends share a slot.
+    let mut pair = |x: usize, y: usize, v: f64| {
+        if !SYM {
+            f[x][y] += v;
+            f[y][x] += v;
+        } else if x == y {
+            f[x][x] += 2.0 * v;
+        } else {
+            f[x.min(y)][x.max(y)] += v;
+        }
+    };
+    pair(sa_c, sa_r, q12);
+    pair(sb_c, sa_c, s11);
+    pair(sb_c, sa_r, s12);
+    pair(sb_r, sa_c, s21);
+    pair(sb_r, sa_r, s22);
+    pair(sb_c, sb_r, -f12);
+    f[sa_c][sa_c] += q11;
+    f[sa_r][sa_r] += q22;
     f[sb_c][sb_c] += gc - f11;
-    f[sb_c][sb_r] -= f12;
-    f[sb_r][sb_c] -= f12;
     f[sb_r][sb_r] += gr - f22;
     let mut add = |x: u32, v: f64| {
         if x as usize != reference {
