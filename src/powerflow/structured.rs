@@ -187,15 +187,11 @@ pub(crate) struct StructuredLu {
     // --- analysis scratch, per node ---
     ptr: Vec<u32>,
     adj: Vec<u32>,
-    /// Conductors at the node (saturating), the first two of them.
-    bdeg: Vec<u8>,
-    be: Vec<[u32; 2]>,
-    /// Trains at the node (saturating), the first of them.
-    tdeg: Vec<u8>,
-    te: Vec<u32>,
-    junction: Vec<bool>,
+    /// Incidences of each node (see [`NodeInfo`]).
+    node: Vec<NodeInfo>,
+    /// After `find_ladders`: exactly the ladder nodes; `junction_level` then marks the
+    /// nodes it orders.
     visited: Vec<bool>,
-    in_ladder: Vec<bool>,
     ladder_done: Vec<bool>,
     /// Ladders at each node (CSR), for the junction-level order.
     lptr: Vec<u32>,
@@ -203,14 +199,19 @@ pub(crate) struct StructuredLu {
     /// Key of the cached junction level (see `analyse_uncached`) and its outcome.
     rkey: Vec<u32>,
     rkey_scratch: Vec<u32>,
+    /// Index in `rkey` of the separator after the junction-level elements.
+    rkey_sep: usize,
     junction_level_ok: Option<bool>,
     jqueue: Vec<u32>,
     /// Item of each node.
     pos: Vec<u32>,
     slot_of: Vec<u8>,
-    bucket: Vec<u32>,
+    /// Junction-level elements sorted by the item of their first eliminated terminal.
+    bucket: Vec<[u32; 3]>,
     bstart: Vec<u32>,
     cpl_steps: Vec<(u32, u32)>,
+    /// Item of the first eliminated terminal of each junction-level element.
+    efirst: Vec<u32>,
     /// Junction-level elements (g index, a, b), from `rkey`.
     elems: Vec<[u32; 3]>,
     // --- analysis result ---
@@ -299,11 +300,13 @@ impl StructuredLu {
         rkey.clear();
         rkey.push(topo.node_count as u32);
         rkey.push(topo.reference as u32);
+        let in_ladder = &self.visited[..];
         for (e, &[a, b]) in topo.two.iter().enumerate() {
-            if a != b && !self.in_ladder[a as usize] && !self.in_ladder[b as usize] {
+            if a != b && !in_ladder[a as usize] && !in_ladder[b as usize] {
                 rkey.extend([e as u32, a, b]);
             }
         }
+        self.rkey_sep = rkey.len();
         rkey.push(NONE);
         for c in &topo.coupling {
             rkey.extend(c);
@@ -338,69 +341,69 @@ impl StructuredLu {
     fn node_info(&mut self, topo: &Topology) {
         let n = topo.node_count;
         let r = topo.reference;
-        reset(&mut self.bdeg, n, 0);
-        reset(&mut self.be, n, [NONE; 2]);
-        reset(&mut self.tdeg, n, 0);
-        reset(&mut self.te, n, NONE);
-        reset(&mut self.junction, n, false);
-        for (e, &[a, b]) in topo.two[..topo.branches].iter().enumerate() {
+        reset(&mut self.node, n, NODE0);
+        let node = &mut self.node[..];
+        let two = &topo.two[..];
+        let len = two.len();
+        let nb = topo.branches.min(len);
+        for (e, &[a, b]) in two[..nb].iter().enumerate() {
             if a != b {
-                for x in [a as usize, b as usize] {
-                    let d = self.bdeg[x];
-                    if d < 2 {
-                        self.be[x][d as usize] = e as u32;
+                for x in [a, b] {
+                    let d = &mut node[x as usize];
+                    if d.bdeg < 2 {
+                        d.be[d.bdeg as usize] = e as u32;
                     }
-                    self.bdeg[x] = d.saturating_add(1);
+                    d.bdeg = d.bdeg.saturating_add(1);
                 }
             }
         }
-        for (e, &[a, b]) in topo.two.iter().enumerate().skip(topo.branches) {
-            if (topo.free.0..topo.free.1).contains(&e) {
-                if a != b {
-                    for x in [a as usize, b as usize] {
-                        if self.tdeg[x] == 0 {
-                            self.te[x] = e as u32;
-                        }
-                        self.tdeg[x] = self.tdeg[x].saturating_add(1);
+        // Non-branch elements: `[nb, lo)` and `[hi, len)` fixed, `[lo, hi)` free.
+        let lo = topo.free.0.clamp(nb, len);
+        let hi = topo.free.1.clamp(lo, len);
+        for (e, &[a, b]) in two[lo..hi].iter().enumerate() {
+            if a != b {
+                for x in [a, b] {
+                    let d = &mut node[x as usize];
+                    if d.tdeg == 0 {
+                        d.te = (lo + e) as u32;
                     }
+                    d.tdeg = d.tdeg.saturating_add(1);
                 }
-            } else {
-                self.junction[a as usize] = true;
-                self.junction[b as usize] = true;
             }
+        }
+        for &[a, b] in two[nb..lo].iter().chain(&two[hi..]) {
+            node[a as usize].junction = true;
+            node[b as usize].junction = true;
         }
         for &[ip, in_, op, on] in &topo.coupling {
             for x in [ip, in_, op, on] {
-                self.junction[x as usize] = true;
+                node[x as usize].junction = true;
             }
         }
         // A chain node without a train (the other conductor of a feeding or tie point)
         // is a junction too: the trains between two fixed points then form a ladder
         // whatever the points connect on either chain.
-        for (i, j) in self.junction.iter_mut().enumerate() {
-            *j |= self.bdeg[i] != 2 || i == r || self.tdeg[i] == 0;
+        for (i, d) in node.iter_mut().enumerate() {
+            d.junction |= d.bdeg != 2 || i == r || d.tdeg == 0;
         }
     }
 
     /// Finds every ladder entered from a junction by a conductor (see [`Ladder`]) and
-    /// marks its nodes `in_ladder`.
+    /// marks its nodes (exactly those) `visited`.
     fn find_ladders(&mut self, topo: &Topology) {
         reset(&mut self.visited, topo.node_count, false);
-        reset(&mut self.in_ladder, topo.node_count, false);
         self.ladders.clear();
         self.pairs.clear();
         for &[a, b] in &topo.two[..topo.branches] {
-            let (ja, jb) = (self.junction[a as usize], self.junction[b as usize]);
+            let (ja, jb) = (
+                self.node[a as usize].junction,
+                self.node[b as usize].junction,
+            );
             if ja != jb {
                 let (j, w) = if ja { (a, b) } else { (b, a) };
                 if !self.visited[w as usize] {
                     self.ladder_from(topo, j as usize, w as usize);
                 }
-            }
-        }
-        for p in &self.pairs {
-            for v in p.nodes {
-                self.in_ladder[v as usize] = true;
             }
         }
     }
@@ -412,16 +415,16 @@ impl StructuredLu {
             let [a, b] = topo.two[e as usize];
             if a == x { b } else { a }
         };
-        let boundary = |this: &Self, x: u32| this.junction[x as usize];
+        let boundary = |this: &Self, x: u32| this.node[x as usize].junction;
         // A rung: interior x with one train to an interior, unvisited partner.
         let partner = |this: &Self, x: u32| -> Option<u32> {
-            if this.tdeg[x as usize] != 1 {
+            let nx = &this.node[x as usize];
+            if nx.tdeg != 1 {
                 return None;
             }
-            let y = other(this.te[x as usize], x);
-            let ok = !this.junction[y as usize]
-                && !this.visited[y as usize]
-                && this.tdeg[y as usize] == 1;
+            let y = other(nx.te, x);
+            let ny = &this.node[y as usize];
+            let ok = !ny.junction && !this.visited[y as usize] && ny.tdeg == 1;
             ok.then_some(y)
         };
         let (w32, j32) = (w as u32, j as u32);
@@ -430,13 +433,13 @@ impl StructuredLu {
         };
         // Conductor entering the contact-side chain from j, the rail-side one from a
         // junction next to the partner.
-        let [b0, b1] = self.be[w];
+        let [b0, b1] = self.node[w].be;
         let ex = match (other(b0, w32) == j32, other(b1, w32) == j32) {
             (true, false) => b0,
             (false, true) => b1,
             _ => return false,
         };
-        let [c0, c1] = self.be[y as usize];
+        let [c0, c1] = self.node[y as usize].be;
         let ey = if boundary(self, other(c0, y)) {
             c0
         } else if boundary(self, other(c1, y)) {
@@ -453,13 +456,13 @@ impl StructuredLu {
                 nodes: [x, y],
                 gc: ex,
                 gr: ey,
-                t: self.te[x as usize],
+                t: self.node[x as usize].te,
             });
             self.visited[x as usize] = true;
             self.visited[y as usize] = true;
             let (nex, ney) = (
-                next(ex, &self.be[x as usize]),
-                next(ey, &self.be[y as usize]),
+                next(ex, &self.node[x as usize].be),
+                next(ey, &self.node[y as usize].be),
             );
             let (nx, ny) = (other(nex, x), other(ney, y));
             match (boundary(self, nx), boundary(self, ny)) {
@@ -496,7 +499,7 @@ impl StructuredLu {
         let r = topo.reference;
         let valid = |x: u32| x as usize != r;
         // Elements of the junction level (from the key): (g index, a, b).
-        let sep = self.rkey[2..].iter().position(|&x| x == NONE).unwrap() + 2;
+        let sep = self.rkey_sep;
         let mut elems = std::mem::take(&mut self.elems);
         elems.clear();
         elems.extend(
@@ -533,9 +536,12 @@ impl StructuredLu {
                     self.lptr[x as usize + 1] += 1;
                 }
             }
-            for i in 0..n {
-                ptr[i + 1] += ptr[i];
-                self.lptr[i + 1] += self.lptr[i];
+            let (mut sp, mut sl) = (0, 0);
+            for (p, q) in ptr[1..=n].iter_mut().zip(&mut self.lptr[1..=n]) {
+                sp += *p;
+                *p = sp;
+                sl += *q;
+                *q = sl;
             }
         }
         reset(&mut self.adj, self.ptr[n] as usize, 0);
@@ -576,8 +582,8 @@ impl StructuredLu {
         }
 
         // Order: junctions breadth first; before a junction, its ladders and its groups
-        // of other interior nodes.
-        reset(&mut self.visited, n, false);
+        // of other interior nodes. `visited` holds the ladder nodes (from
+        // `find_ladders`), which no junction-level element nor ladder end touches.
         reset(&mut self.ladder_done, self.ladders.len(), false);
         self.items.clear();
         self.var.clear();
@@ -587,7 +593,7 @@ impl StructuredLu {
             self.visited[r] = true;
         }
         for s in 0..n {
-            if self.junction[s] && !self.visited[s] {
+            if self.node[s].junction && !self.visited[s] {
                 self.visited[s] = true;
                 self.jqueue.push(s as u32);
                 let mut head = self.jqueue.len() - 1;
@@ -596,7 +602,9 @@ impl StructuredLu {
                     head += 1;
                     for t in self.lptr[j]..self.lptr[j + 1] {
                         let l = self.ladj[t as usize] as usize;
-                        self.emit_ladder(l);
+                        if !self.ladder_done[l] {
+                            self.emit_ladder(l);
+                        }
                     }
                     for t in self.ptr[j]..self.ptr[j + 1] {
                         let w = self.adj[t as usize] as usize;
@@ -604,7 +612,7 @@ impl StructuredLu {
                             continue;
                         }
                         self.visited[w] = true;
-                        if self.junction[w] {
+                        if self.node[w].junction {
                             self.jqueue.push(w as u32);
                         } else {
                             self.group_from(w);
@@ -615,10 +623,12 @@ impl StructuredLu {
             }
         }
         for l in 0..self.ladders.len() {
-            self.emit_ladder(l);
+            if !self.ladder_done[l] {
+                self.emit_ladder(l);
+            }
         }
         for s in 0..n {
-            if !self.visited[s] && !self.in_ladder[s] {
+            if !self.visited[s] {
                 self.visited[s] = true;
                 self.group_from(s);
             }
@@ -665,7 +675,7 @@ impl StructuredLu {
                     continue;
                 }
                 self.visited[x] = true;
-                if self.junction[x] {
+                if self.node[x].junction {
                     self.jqueue.push(x as u32);
                 } else {
                     self.scalar(x);
@@ -698,21 +708,28 @@ impl StructuredLu {
         let mi = self.items.len();
         let bstart = &mut self.bstart;
         reset(bstart, mi + 2, 0);
-        for e in elems {
-            let i = first(&e[1..]);
+        let efirst = &mut self.efirst;
+        efirst.clear();
+        efirst.extend(elems.iter().map(|&[_, a, b]| {
+            let fa = if valid(a) { pos[a as usize] } else { u32::MAX };
+            let fb = if valid(b) { pos[b as usize] } else { u32::MAX };
+            fa.min(fb)
+        }));
+        for &i in efirst.iter() {
             if i != u32::MAX {
                 bstart[i as usize + 2] += 1;
             }
         }
-        for i in 0..mi {
-            bstart[i + 2] += bstart[i + 1];
+        let mut acc = 0;
+        for b in &mut bstart[1..] {
+            acc += *b;
+            *b = acc;
         }
-        reset(&mut self.bucket, bstart[mi + 1] as usize, 0);
-        for (q, e) in elems.iter().enumerate() {
-            let i = first(&e[1..]);
+        reset(&mut self.bucket, bstart[mi + 1] as usize, [0; 3]);
+        for (&i, e) in efirst.iter().zip(elems) {
             if i != u32::MAX {
                 let at = &mut bstart[i as usize + 1];
-                self.bucket[*at as usize] = q as u32;
+                self.bucket[*at as usize] = *e;
                 *at += 1;
             }
         }
@@ -733,14 +750,18 @@ impl StructuredLu {
         self.nbr_off.clear();
         self.nbr_slot.clear();
         self.nbr_var.clear();
+        // Fill entries so far: `nbr_slot` and `nbr_var` are kept at least `STRIDE`
+        // entries longer, so that a pivot writes its neighbours into fixed-size slices,
+        // and cut to `nf` at the end.
+        let mut nf = 0usize;
         self.asm_off.clear();
         self.asm.clear();
         self.cpl_off.clear();
         self.cpl.clear();
         reset(&mut self.ladder_slots, self.ladders.len(), [TRASH; 4]);
         let mut front = Front {
-            mask: [0; CAP],
-            var_of_slot: [0; CAP],
+            mask: [0; STRIDE],
+            var_of_slot: [0; STRIDE],
             free: (1u64 << CAP) - 1,
         };
         let slot_of = &mut self.slot_of;
@@ -770,7 +791,7 @@ impl StructuredLu {
             self.asm_off.push(self.asm.len() as u32);
             self.cpl_off.push(self.cpl.len() as u32);
             for idx in self.bstart[i]..self.bstart[i + 1] {
-                let [e, a, b] = elems[self.bucket[idx as usize] as usize];
+                let [e, a, b] = self.bucket[idx as usize];
                 let (Some(sa), Some(sb)) = (front.slot(a, r, slot_of), front.slot(b, r, slot_of))
                 else {
                     result = Err(NeedPivoting::TooWide);
@@ -804,21 +825,34 @@ impl StructuredLu {
                 break 'items;
             };
             self.piv.push(p);
-            self.nbr_off.push(self.nbr_slot.len() as u32);
-            let nb = front.mask[p as usize] & !(1u64 << p);
-            let mut bits = nb;
-            while bits != 0 {
-                let s = bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                self.nbr_slot.push(s as u8);
-                self.nbr_var.push(front.var_of_slot[s]);
-                front.mask[s] = (front.mask[s] | nb) & !(1u64 << s) & !(1u64 << p);
+            self.nbr_off.push(nf as u32);
+            if self.nbr_slot.len() < nf + STRIDE {
+                let m = (nf + STRIDE).max(2 * self.nbr_slot.len());
+                self.nbr_slot.resize(m, 0);
+                self.nbr_var.resize(m, 0);
             }
-            front.mask[p as usize] = 0;
+            let ns: &mut [u8; STRIDE] = (&mut self.nbr_slot[nf..nf + STRIDE]).try_into().unwrap();
+            let nv: &mut [u32; STRIDE] = (&mut self.nbr_var[nf..nf + STRIDE]).try_into().unwrap();
+            let nb = front.mask[sl(p)] & !(1u64 << p);
+            let keep = !(1u64 << p);
+            let mut bits = nb;
+            let mut c = 0;
+            while bits != 0 {
+                let s = bits.trailing_zeros() as usize & (STRIDE - 1);
+                bits &= bits - 1;
+                ns[c & (STRIDE - 1)] = s as u8;
+                nv[c & (STRIDE - 1)] = front.var_of_slot[s];
+                c += 1;
+                front.mask[s] = (front.mask[s] | nb) & !(1u64 << s) & keep;
+            }
+            nf += c;
+            front.mask[sl(p)] = 0;
             front.free |= 1u64 << p;
             slot_of[v as usize] = u8::MAX;
         }
         self.cpl_steps = cpl_steps;
+        self.nbr_slot.truncate(nf);
+        self.nbr_var.truncate(nf);
         result?;
         self.asm_off.push(self.asm.len() as u32);
         self.cpl_off.push(self.cpl.len() as u32);
@@ -1355,11 +1389,34 @@ fn ladder_backward(l: &Ladder, pairs: &[Pair], pf: &[PairFactor], b: &mut [f64])
     }
 }
 
+/// Conductor and train incidences of a node (analysis scratch).
+#[derive(Debug, Clone, Copy)]
+struct NodeInfo {
+    /// The first two conductors at the node.
+    be: [u32; 2],
+    /// The first train at the node.
+    te: u32,
+    /// Conductors at the node (saturating).
+    bdeg: u8,
+    /// Trains at the node (saturating).
+    tdeg: u8,
+    junction: bool,
+}
+
+const NODE0: NodeInfo = NodeInfo {
+    be: [NONE; 2],
+    te: NONE,
+    bdeg: 0,
+    tdeg: 0,
+    junction: false,
+};
+
 /// Front state of the analysis: fill masks over the slots, the variable in each slot,
 /// free slots.
 struct Front {
-    mask: [u64; CAP],
-    var_of_slot: [u32; CAP],
+    /// Indexed by slot (masked: slot [`TRASH`] is never connected nor read).
+    mask: [u64; STRIDE],
+    var_of_slot: [u32; STRIDE],
     free: u64,
 }
 
@@ -1379,16 +1436,16 @@ impl Front {
         }
         let s = self.free.trailing_zeros() as u8;
         self.free &= !(1u64 << s);
-        self.mask[s as usize] = 0;
-        self.var_of_slot[s as usize] = x;
+        self.mask[sl(s)] = 0;
+        self.var_of_slot[sl(s)] = x;
         slot_of[x as usize] = s;
         Some(s)
     }
 
     fn connect(&mut self, a: u8, b: u8) {
         if a != TRASH && b != TRASH && a != b {
-            self.mask[a as usize] |= 1u64 << b;
-            self.mask[b as usize] |= 1u64 << a;
+            self.mask[sl(a)] |= 1u64 << (b & 63);
+            self.mask[sl(b)] |= 1u64 << (a & 63);
         }
     }
 }
@@ -1914,6 +1971,35 @@ mod tests {
     }
 
     /// A changed topology is re-analysed, an unchanged one is not.
+    #[test]
+    fn analysis_does_not_depend_on_earlier_ones() {
+        // The scratch vectors are reused from one analysis to the next: the result must
+        // equal a fresh analysis of the same topology.
+        let dump = |lu: &StructuredLu| {
+            format!(
+                "{:?}",
+                (
+                    (&lu.items, &lu.var, &lu.piv, &lu.nbr_off, &lu.nbr_slot),
+                    (&lu.nbr_var, &lu.asm_off, &lu.asm, &lu.cpl_off, &lu.cpl),
+                    (&lu.ladders, &lu.pairs, &lu.ladder_slots, lu.too_wide),
+                )
+            )
+        };
+        let mut seq = StructuredLu::default();
+        for seed in 0..60u64 {
+            let t = if seed % 3 == 0 {
+                random_system(seed).0
+            } else {
+                random_line_system(seed).0
+            };
+            let r1 = seq.analyse(&t);
+            let mut fresh = StructuredLu::default();
+            let r2 = fresh.analyse(&t);
+            assert_eq!(r1, r2, "seed {seed}");
+            assert_eq!(dump(&seq), dump(&fresh), "seed {seed}");
+        }
+    }
+
     #[test]
     fn analysis_is_cached_per_topology() {
         let mut lu = StructuredLu::default();
