@@ -170,8 +170,11 @@ struct Target {
 /// still use this segment's law.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Segment {
-    gradient_per_mille: f64,
-    radius_m: Option<f64>,
+    /// Curve resistance of the train there (N), as [`TrainParams::curve_resistance_n`].
+    curve_resistance_n: f64,
+    /// Gradient resistance of the train there (N), as
+    /// [`TrainParams::gradient_resistance_n`].
+    gradient_resistance_n: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -204,9 +207,9 @@ struct Events {
     fall_to_ms: f64,
     /// Time at which the brake build-up ends, or +inf.
     build_up_end_s: f64,
-    watch_brake_onset: bool,
     /// Terms already non-negative at the substep start are not events: the mode decision
-    /// has dealt with them (a coasting train at its speed limit, say).
+    /// has dealt with them (a coasting train at its speed limit, say). Nor are terms that
+    /// cannot be (an infinite threshold), nor the brake onset when it is not watched.
     armed: [bool; N_EVENTS],
 }
 
@@ -235,7 +238,7 @@ pub struct TrainMotion<'a> {
     /// Electrical power the line can deliver for traction and auxiliaries (W); the
     /// tractive effort is cut to fit it. Infinite when the supply is not limiting.
     supply_limit_w: f64,
-    /// Last [`TrainMotion::brake_onset`] evaluation: (s, v) bits and the result. It is a
+    /// Last exact [`TrainMotion::brake_onset_unless_below`] evaluation: (s, v) bits and the result. It is a
     /// pure function of (s, v) while the targets stay the same; the integrator asks for
     /// it several times at the same state (end of a substep, mode decision, next
     /// substep's events).
@@ -244,6 +247,25 @@ pub struct TrainMotion<'a> {
     /// the track lookups return the same: the integrator asks for nearby chainages over
     /// and over within one substep.
     segment_cache: Cell<Option<(f64, f64, Segment)>>,
+    /// The leading targets in non-decreasing order of chainage (not NaN): all but the
+    /// authority, or none.
+    sorted_targets: usize,
+    /// [`onset_bound_params`] of the train.
+    onset_bound_params: (f64, f64, bool),
+    /// [`TrainParams::mass_effective_kg`] and [`TrainParams::weight_t`], fixed per train.
+    mass_effective_kg: f64,
+    weight_t: f64,
+    /// Last speed limit under the train, see [`TrainMotion::speed_limit_under_train_ms`].
+    limit_cache: Cell<Option<LimitCache>>,
+}
+
+/// A speed limit under the train and the intervals `[lo, hi)` of front and rear chainage
+/// over which the lookup returns it.
+#[derive(Debug, Clone, Copy)]
+struct LimitCache {
+    front: (f64, f64),
+    rear: (f64, f64),
+    limit_ms: f64,
 }
 
 type OnsetCache = (u64, u64, f64, Option<usize>);
@@ -332,6 +354,35 @@ fn illinois<P>(
     (lo, hi, p_hi)
 }
 
+/// Service deceleration and build-up time for the onset bounds, and whether the bounds
+/// hold (finite, positive deceleration and finite build-up).
+fn onset_bound_params(p: &TrainParams) -> (f64, f64, bool) {
+    let decel = p.service_deceleration_ms2;
+    let build_up = p.brake_build_up_s.max(0.0);
+    let bounded = decel > 0.0 && decel.is_finite() && build_up.is_finite();
+    (decel, build_up, bounded)
+}
+
+/// Whether the brake-onset scan considers target `t` from (s, v): not behind the train
+/// and slower than it.
+#[inline]
+fn onset_target_ahead(t: &Target, s: f64, v: f64) -> bool {
+    !(t.pos_m < s - 1e-6 || v <= t.speed_ms + SPEED_TOL_MS)
+}
+
+/// Bounds of the onset function g = d - (pos - s) of target `t` from (s, v): the braking
+/// distance from `v` to the target speed lies within `[(v^2 - vt^2) / 2a, v T + (v^2 -
+/// vt^2) / 2a]` for service deceleration `a` and build-up `T`, widened for rounding;
+/// monotone rounding keeps the computed g between them.
+#[inline]
+fn onset_bounds(t: &Target, s: f64, v: f64, decel: f64, build_up: f64) -> (f64, f64) {
+    let gap = t.pos_m - s;
+    let plain = (v * v - t.speed_ms * t.speed_ms) / (2.0 * decel);
+    let lo = plain * (1.0 - ONSET_BOUND_REL) - ONSET_BOUND_ABS_M;
+    let hi = (v * build_up + plain) * (1.0 + ONSET_BOUND_REL) + ONSET_BOUND_ABS_M;
+    (lo - gap, hi - gap)
+}
+
 impl<'a> TrainMotion<'a> {
     /// A train at rest with its front at `start_m`, at time `start_s`.
     pub fn new(
@@ -354,6 +405,12 @@ impl<'a> TrainMotion<'a> {
             pos_m: f64::INFINITY,
             speed_ms: 0.0,
         });
+        let sorted_targets = targets.len() - 1;
+        let sorted_targets = if targets[..sorted_targets].is_sorted_by(|a, b| a.pos_m <= b.pos_m) {
+            sorted_targets
+        } else {
+            0
+        };
         let mut y = [0.0; N_STATE];
         y[0] = start_m;
         let mut motion = Self {
@@ -374,6 +431,11 @@ impl<'a> TrainMotion<'a> {
             supply_limit_w: f64::INFINITY,
             onset_cache: Cell::new(None),
             segment_cache: Cell::new(None),
+            limit_cache: Cell::new(None),
+            sorted_targets,
+            onset_bound_params: onset_bound_params(params),
+            mass_effective_kg: params.mass_effective_kg(),
+            weight_t: params.weight_t(),
         };
         motion.decide();
         motion
@@ -551,8 +613,7 @@ impl<'a> TrainMotion<'a> {
     fn speed_cap_ms(&self) -> f64 {
         let s = self.y[0];
         let mut cap = self
-            .track
-            .speed_limit_under_train_ms(s, self.params.length_m)
+            .speed_limit_under_train_ms(s)
             .min(self.params.max_speed_ms);
         for t in &self.targets {
             if t.pos_m > s - 1e-6 && t.pos_m - s < 1e-3 && t.speed_ms > 0.0 {
@@ -562,26 +623,35 @@ impl<'a> TrainMotion<'a> {
         cap
     }
 
+    /// [`TrackLookup::speed_limit_under_train_ms`] for this train, from a cache of the last
+    /// result and the chainages of front and rear over which it holds.
+    fn speed_limit_under_train_ms(&self, front_m: f64) -> f64 {
+        let rear_m = front_m - self.params.length_m;
+        if let Some(c) = self.limit_cache.get()
+            && c.front.0 <= front_m
+            && front_m < c.front.1
+            && c.rear.0 <= rear_m
+            && rear_m < c.rear.1
+        {
+            return c.limit_ms;
+        }
+        let (limit_ms, front, rear) = self
+            .track
+            .speed_limit_under_train_with_ranges(front_m, self.params.length_m);
+        self.limit_cache.set(Some(LimitCache {
+            front,
+            rear,
+            limit_ms,
+        }));
+        limit_ms
+    }
+
     fn natural_decel_ms2(&self, s: f64, v: f64) -> f64 {
         let f = self.forces_at(Control::Coast, self.segment_at(s), self.time_s, v);
-        f.resistance_n() / self.params.mass_effective_kg()
+        f.resistance_n() / self.mass_effective_kg
     }
 
-    /// How far the brake-onset curve is crossed: >= 0 means braking must start now for
-    /// some target ahead. Returns the value and the target index.
-    fn brake_onset(&self, s: f64, v: f64) -> (f64, Option<usize>) {
-        let key = (s.to_bits(), v.to_bits());
-        if let Some((ks, kv, g, target)) = self.onset_cache.get()
-            && (ks, kv) == key
-        {
-            return (g, target);
-        }
-        let r = self.brake_onset_uncached(s, v);
-        self.onset_cache.set(Some((key.0, key.1, r.0, r.1)));
-        r
-    }
-
-    /// The scan of [`TrainMotion::brake_onset`]. Every target ahead is first bounded
+    /// The scan of [`TrainMotion::brake_onset_unless_below`]. Every target ahead is first bounded
     /// cheaply: the braking distance from `v` to `vt` lies within
     /// `[(v^2 - vt^2) / 2a, v T + (v^2 - vt^2) / 2a]` for service deceleration `a` and
     /// build-up `T` (the deceleration never exceeds `a`, and it reaches `a` within `T`
@@ -592,24 +662,12 @@ impl<'a> TrainMotion<'a> {
     /// deceleration is needed only for those exact evaluations.
     fn brake_onset_uncached(&self, s: f64, v: f64) -> (f64, Option<usize>) {
         let p = self.params;
-        let decel = p.service_deceleration_ms2;
-        let build_up = p.brake_build_up_s.max(0.0);
-        let bounded = decel > 0.0 && decel.is_finite() && build_up.is_finite();
-        let ahead = |t: &Target| !(t.pos_m < s - 1e-6 || v <= t.speed_ms + SPEED_TOL_MS);
-        // Bounds of the onset function g = d - (pos - s) of one target; monotone rounding
-        // keeps the computed g between them when the distance is between its bounds.
-        let bounds = |t: &Target| {
-            let gap = t.pos_m - s;
-            let plain = (v * v - t.speed_ms * t.speed_ms) / (2.0 * decel);
-            let lo = plain * (1.0 - ONSET_BOUND_REL) - ONSET_BOUND_ABS_M;
-            let hi = (v * build_up + plain) * (1.0 + ONSET_BOUND_REL) + ONSET_BOUND_ABS_M;
-            (lo - gap, hi - gap)
-        };
+        let (decel, build_up, bounded) = self.onset_bound_params;
         let threshold = if bounded {
             self.targets
                 .iter()
-                .filter(|t| ahead(t))
-                .map(|t| bounds(t).0)
+                .filter(|t| onset_target_ahead(t, s, v))
+                .map(|t| onset_bounds(t, s, v, decel, build_up).0)
                 .fold(f64::NEG_INFINITY, f64::max)
         } else {
             f64::NEG_INFINITY
@@ -617,7 +675,9 @@ impl<'a> TrainMotion<'a> {
         let mut a_nat = None;
         let mut worst = (f64::NEG_INFINITY, None);
         for (i, t) in self.targets.iter().enumerate() {
-            if !ahead(t) || (bounded && bounds(t).1 < threshold) {
+            if !onset_target_ahead(t, s, v)
+                || (bounded && onset_bounds(t, s, v, decel, build_up).1 < threshold)
+            {
                 continue;
             }
             let a_nat = *a_nat.get_or_insert_with(|| self.natural_decel_ms2(s, v));
@@ -634,6 +694,70 @@ impl<'a> TrainMotion<'a> {
             }
         }
         worst
+    }
+
+    /// How far the brake-onset curve is crossed at (s, v): >= 0 means braking must start
+    /// now for some target ahead. Returns the value and the target index; or `(-inf,
+    /// None)` when the upper bounds of the scan prove the value below `floor`: then
+    /// `floor.max(g)` is the same either way (for a `floor` that is not NaN), and so is
+    /// `g >= 0.0` for a `floor` of zero. `floor = -inf` always gives the exact value.
+    fn brake_onset_unless_below(&self, s: f64, v: f64, floor: f64) -> (f64, Option<usize>) {
+        let key = (s.to_bits(), v.to_bits());
+        if let Some((ks, kv, g, target)) = self.onset_cache.get()
+            && (ks, kv) == key
+        {
+            return (g, target);
+        }
+        if floor > f64::NEG_INFINITY && self.onset_proven_below(s, v, floor) {
+            return (f64::NEG_INFINITY, None);
+        }
+        let r = self.brake_onset_uncached(s, v);
+        self.onset_cache.set(Some((key.0, key.1, r.0, r.1)));
+        r
+    }
+
+    /// True when every target ahead has an upper onset bound below `floor`, so the scan
+    /// of [`TrainMotion::brake_onset_uncached`] returns -inf or the exact g of an ahead
+    /// target, below `floor` either way (NaN bounds bound nothing: their g is NaN, which
+    /// the scan never picks).
+    ///
+    /// Over the targets sorted by chainage (all but the authority, unless unsorted), the
+    /// bound of a target is at most `C - (pos - s)`, with `C` its formula at target speed
+    /// zero: rounding is monotone, `v^2 - vt^2 <= v^2` and the other operations are
+    /// monotone in the target speed and chainage. So once that falls below `floor`, it
+    /// does for every target beyond.
+    fn onset_proven_below(&self, s: f64, v: f64, floor: f64) -> bool {
+        let (decel, build_up, bounded) = self.onset_bound_params;
+        if !bounded {
+            return false;
+        }
+        let above = |t: &Target| {
+            onset_target_ahead(t, s, v) && onset_bounds(t, s, v, decel, build_up).1 >= floor
+        };
+        let (sorted, rest) = self.targets.split_at(self.sorted_targets);
+        let speed_zero_bound = onset_bounds(
+            &Target {
+                pos_m: s,
+                speed_ms: 0.0,
+            },
+            s,
+            v,
+            decel,
+            build_up,
+        )
+        .1;
+        // Every target before `first` is behind the train: not ahead.
+        let first = sorted.partition_point(|t| t.pos_m < s - 1e-6);
+        for t in &sorted[first..] {
+            // `(hi + gap) - gap` at `gap = s - s = 0` is `hi`: the formula's `C`.
+            if speed_zero_bound - (t.pos_m - s) < floor {
+                break;
+            }
+            if above(t) {
+                return false;
+            }
+        }
+        !rest.iter().any(above)
     }
 
     /// Deceleration that brings the train exactly to the most demanding target ahead; the
@@ -673,7 +797,8 @@ impl<'a> TrainMotion<'a> {
         {
             // The line ahead has cleared: release the brake, unless another target (the
             // stop, a lower limit) needs it now; then keep braking, for that one.
-            self.braking = match self.brake_onset(s, v) {
+            // Only a non-negative onset matters here.
+            self.braking = match self.brake_onset_unless_below(s, v, 0.0) {
                 (g, Some(other)) if g >= 0.0 && other != target => Some((started_s, other)),
                 _ => None,
             };
@@ -707,7 +832,7 @@ impl<'a> TrainMotion<'a> {
                 return;
             }
         }
-        if let (g, Some(target)) = self.brake_onset(s, v)
+        if let (g, Some(target)) = self.brake_onset_unless_below(s, v, 0.0)
             && g >= 0.0
         {
             self.braking = Some((self.time_s, target));
@@ -721,10 +846,14 @@ impl<'a> TrainMotion<'a> {
             self.coasting |= s >= c - 1e-9;
         }
         let cap = self.speed_cap_ms();
-        let holding = self.forces_at(Control::Hold, self.segment_at(s), self.time_s, v.min(cap));
-        let can_hold =
-            holding.traction_n >= holding.resistance_n() - 1e-9 || holding.resistance_n() <= 0.0;
+        // Whether the train can hold the cap; needed (and computed) only at the cap.
+        let can_hold = || {
+            let holding =
+                self.forces_at(Control::Hold, self.segment_at(s), self.time_s, v.min(cap));
+            holding.traction_n >= holding.resistance_n() - 1e-9 || holding.resistance_n() <= 0.0
+        };
         let (mode, control) = if v >= cap - SPEED_TOL_MS {
+            let can_hold = can_hold();
             self.y[1] = v.min(cap);
             self.remotoring = false;
             if self.coasting && self.natural_decel_ms2(s, v) >= 0.0 {
@@ -805,33 +934,41 @@ impl<'a> TrainMotion<'a> {
             rise_to_ms,
             fall_to_ms,
             build_up_end_s,
-            watch_brake_onset,
             armed: [true; N_EVENTS],
         };
-        let now = self.event_terms(&events, self.time_s, &self.y);
-        events.armed = now.map(|g| g < 0.0);
+        // Armed: the term is negative now. For the onset, a value below zero is as good as
+        // the exact one.
+        let t = self.time_s;
+        let onset = if watch_brake_onset {
+            self.brake_onset_unless_below(s, v, 0.0).0
+        } else {
+            f64::NEG_INFINITY
+        };
+        // A term `x - inf` or `-inf - x` is -inf or NaN whatever x: it never raises the
+        // fold of `f64::max` from -inf in `event_value` (never NaN), so it is not armed.
+        let (inf, none) = (f64::INFINITY, f64::NEG_INFINITY);
+        events.armed = [
+            s - next_breakpoint_m < 0.0 && next_breakpoint_m != inf,
+            s - coast_from_m < 0.0 && coast_from_m != inf,
+            v - kink_above_ms < 0.0 && kink_above_ms != inf,
+            kink_below_ms - v < 0.0 && kink_below_ms != none,
+            t - build_up_end_s < 0.0 && build_up_end_s != inf,
+            v - rise_to_ms < 0.0 && rise_to_ms != inf,
+            fall_to_ms - v < 0.0 && fall_to_ms != none,
+            onset < 0.0 && watch_brake_onset,
+        ];
         events
     }
 
     /// The largest event function at (t, y): the first time it turns non-negative is the
-    /// first event in the substep.
+    /// first event in the substep: `f64::max` folded from `-inf` over the armed terms in
+    /// order (breakpoint, coast point, kink above, kink below, end of build-up, speed to
+    /// rise to, speed to fall to, brake onset). The onset term comes last, so it is
+    /// evaluated only when it could raise the fold (see
+    /// [`TrainMotion::brake_onset_unless_below`]).
     fn event_value(&self, e: &Events, t: f64, y: &State) -> f64 {
-        let terms = self.event_terms(e, t, y);
-        (0..N_EVENTS)
-            .filter(|&i| e.armed[i])
-            .map(|i| terms[i])
-            .fold(f64::NEG_INFINITY, f64::max)
-    }
-
-    /// Each event function at (t, y); an event fires when its term turns non-negative.
-    fn event_terms(&self, e: &Events, t: f64, y: &State) -> [f64; N_EVENTS] {
         let (s, v) = (y[0], y[1]);
-        let onset = if e.watch_brake_onset {
-            self.brake_onset(s, v).0
-        } else {
-            f64::NEG_INFINITY
-        };
-        [
+        let terms = [
             s - e.next_breakpoint_m,
             s - e.coast_from_m,
             v - e.kink_above_ms,
@@ -839,8 +976,19 @@ impl<'a> TrainMotion<'a> {
             t - e.build_up_end_s,
             v - e.rise_to_ms,
             e.fall_to_ms - v,
-            onset,
-        ]
+        ];
+        let mut acc = f64::NEG_INFINITY;
+        for (&term, &armed) in terms.iter().zip(&e.armed) {
+            if armed {
+                acc = acc.max(term);
+            }
+        }
+        // An unwatched onset term is -inf, which leaves the fold (never NaN) unchanged; it
+        // is not armed.
+        if e.armed[N_EVENTS - 1] {
+            acc = acc.max(self.brake_onset_unless_below(s, v, acc).0);
+        }
+        acc
     }
 
     /// Time into the substep of the first event, within `EVENT_TIME_TOL_S`, on the side
@@ -919,9 +1067,10 @@ impl<'a> TrainMotion<'a> {
             return seg;
         }
         let (gradient_per_mille, radius_m, lo, hi) = self.track.gradient_and_radius_with_range(s);
+        let p = self.params;
         let seg = Segment {
-            gradient_per_mille,
-            radius_m,
+            curve_resistance_n: p.curve_resistance_n(radius_m),
+            gradient_resistance_n: p.gradient_resistance_n(gradient_per_mille),
         };
         self.segment_cache.set(Some((lo, hi, seg)));
         seg
@@ -943,13 +1092,13 @@ impl<'a> TrainMotion<'a> {
     fn raw_forces_at(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
         let p = self.params;
         let mut f = Forces {
-            running_resistance_n: p.running_resistance_n(v),
-            curve_resistance_n: p.curve_resistance_n(seg.radius_m),
-            gradient_resistance_n: p.gradient_resistance_n(seg.gradient_per_mille),
+            running_resistance_n: p.running_resistance_n_of_weight(v, self.weight_t),
+            curve_resistance_n: seg.curve_resistance_n,
+            gradient_resistance_n: seg.gradient_resistance_n,
             ..Forces::default()
         };
         let r = f.resistance_n();
-        let m = p.mass_effective_kg();
+        let m = self.mass_effective_kg;
         // Net retarding force the driver asks for, beyond resistance; negative means the
         // command needs traction.
         let brake_demand_n = match control {
@@ -988,7 +1137,7 @@ impl<'a> TrainMotion<'a> {
         let mut a = if control == Control::Hold && f.net_n().abs() < 1e-6 {
             0.0
         } else {
-            f.net_n() / self.params.mass_effective_kg()
+            f.net_n() / self.mass_effective_kg
         };
         if v <= 0.0 && a < 0.0 {
             // A train too weak for the gradient stands on its brakes; it does not roll back.

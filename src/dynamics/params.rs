@@ -146,15 +146,23 @@ impl TrainParams {
         self.mass_full_kg + self.mass_rotating_kg
     }
 
-    fn weight_t(&self) -> f64 {
+    /// W_full in tonnes.
+    pub(crate) fn weight_t(&self) -> f64 {
         self.mass_full_kg / 1e3
     }
 
     /// R_run = (A + B V + C V^2) kgf/t x W_full (seed paper eq. 10), in N.
     pub fn running_resistance_n(&self, v_ms: f64) -> f64 {
+        self.running_resistance_n_of_weight(v_ms, self.weight_t())
+    }
+
+    /// [`TrainParams::running_resistance_n`] given [`TrainParams::weight_t`] (computed
+    /// once by the caller).
+    #[inline]
+    pub(crate) fn running_resistance_n_of_weight(&self, v_ms: f64, weight_t: f64) -> f64 {
         let v = ms_to_kmh(v_ms);
         let [a, b, c] = self.davis_kgf_per_t;
-        (a + b * v + c * v * v) * self.weight_t() * NEWTON_PER_KGF
+        (a + b * v + c * v * v) * weight_t * NEWTON_PER_KGF
     }
 
     /// R_curve = 700 / r kgf/t x W_full (seed paper eq. 9), in N; zero on straight track.

@@ -47,6 +47,19 @@ impl<T: Copy> Piecewise<T> {
         self.values[self.index(s)]
     }
 
+    /// [`Piecewise::index`] of `s` and the interval `[lo, hi)` of chainages with the same
+    /// bound count below them, on which it is the same.
+    fn index_with_range(&self, s: f64) -> (usize, (f64, f64)) {
+        let i = self.bounds.partition_point(|&b| b <= s);
+        let lo = if i > 0 {
+            self.bounds[i - 1]
+        } else {
+            f64::NEG_INFINITY
+        };
+        let hi = self.bounds.get(i).copied().unwrap_or(f64::INFINITY);
+        (i.saturating_sub(1).min(self.values.len() - 1), (lo, hi))
+    }
+
     /// The value at `s`, as [`Piecewise::at`], and the interval `[lo, hi)` of chainages
     /// with the same bound count below them, on which [`Piecewise::at`] returns it too.
     fn at_with_range(&self, s: f64) -> (T, f64, f64) {
@@ -150,6 +163,24 @@ impl TrackLookup {
             .iter()
             .copied()
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// [`TrackLookup::speed_limit_under_train_ms`], and the intervals `[lo, hi)` of front
+    /// chainage and of rear chainage (`front_m - length_m`, computed so) over which it
+    /// returns the same.
+    pub fn speed_limit_under_train_with_ranges(
+        &self,
+        front_m: f64,
+        length_m: f64,
+    ) -> (f64, (f64, f64), (f64, f64)) {
+        let sl = &self.speed_limit;
+        let (last, front) = sl.index_with_range(front_m);
+        let (first, rear) = sl.index_with_range(front_m - length_m);
+        let limit = sl.values[first..=last]
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        (limit, front, rear)
     }
 
     /// Elevation (m) at `s` relative to the track start, from the gradient profile.
