@@ -63,18 +63,8 @@ impl<T: Copy> Piecewise<T> {
     /// The value at `s`, as [`Piecewise::at`], and the interval `[lo, hi)` of chainages
     /// with the same bound count below them, on which [`Piecewise::at`] returns it too.
     fn at_with_range(&self, s: f64) -> (T, f64, f64) {
-        let i = self.bounds.partition_point(|&b| b <= s);
-        let lo = if i > 0 {
-            self.bounds[i - 1]
-        } else {
-            f64::NEG_INFINITY
-        };
-        let hi = self.bounds.get(i).copied().unwrap_or(f64::INFINITY);
-        (
-            self.values[i.saturating_sub(1).min(self.values.len() - 1)],
-            lo,
-            hi,
-        )
+        let (i, (lo, hi)) = self.index_with_range(s);
+        (self.values[i], lo, hi)
     }
 }
 

@@ -1712,6 +1712,15 @@ mod tests {
         assert_matches_dense(t, g, leak, rhs2, &y);
     }
 
+    /// Both `solve_factored` checks on one random system: against a fresh factorisation
+    /// (`rhs`), and against the dense LU with a second right-hand side drawn from `seed`.
+    fn check_solve_factored_both((t, g, rhs): (Topology, Vec<f64>, Vec<f64>), seed: u64) {
+        let mut r = Rng(seed ^ 0x9e37_79b9_7f4a_7c15 | 1);
+        let rhs2: Vec<f64> = (0..t.node_count).map(|_| r.range(-1e3, 1e3)).collect();
+        check_solve_factored(&t, &g, 1e-8, &rhs, seed);
+        check_solve_factored_dense(&t, &g, 1e-8, &rhs2);
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(256))]
 
@@ -1719,21 +1728,13 @@ mod tests {
         /// factorisation and the dense LU.
         #[test]
         fn solve_factored_matches_on_random_systems(seed in any::<u64>()) {
-            let (t, g, rhs) = random_system(seed);
-            let mut r = Rng(seed ^ 0x9e37_79b9_7f4a_7c15 | 1);
-            let rhs2: Vec<f64> = (0..t.node_count).map(|_| r.range(-1e3, 1e3)).collect();
-            check_solve_factored(&t, &g, 1e-8, &rhs, seed);
-            check_solve_factored_dense(&t, &g, 1e-8, &rhs2);
+            check_solve_factored_both(random_system(seed), seed);
         }
 
         /// The same on random lines (ladder sweeps).
         #[test]
         fn solve_factored_matches_on_lines(seed in any::<u64>()) {
-            let (t, g, rhs) = random_line_system(seed);
-            let mut r = Rng(seed ^ 0x9e37_79b9_7f4a_7c15 | 1);
-            let rhs2: Vec<f64> = (0..t.node_count).map(|_| r.range(-1e3, 1e3)).collect();
-            check_solve_factored(&t, &g, 1e-8, &rhs, seed);
-            check_solve_factored_dense(&t, &g, 1e-8, &rhs2);
+            check_solve_factored_both(random_line_system(seed), seed);
         }
     }
 
