@@ -464,6 +464,12 @@ impl Linear {
         self.g[self.dev0 + k] = g;
     }
 
+    /// Slopes of the first `n` devices, as written one by one by [`Linear::set_device`].
+    #[inline]
+    fn device_slopes_mut(&mut self, n: usize) -> &mut [f64] {
+        &mut self.g[self.dev0..self.dev0 + n]
+    }
+
     /// Slope of converter `c`'s input side.
     #[inline]
     fn set_conv_in(&mut self, c: usize, g: f64) {
@@ -880,12 +886,11 @@ impl NewtonState {
         let relax = p.max_switches_before_relax;
         let ndev = prob.subs.len() + prob.tms.len() + prob.convs.len();
         let nc0 = prob.subs.len() + prob.tms.len();
-        let dev0 = lin.dev0;
         let devs = self.cur.pts[..ndev]
             .iter()
             .zip(&self.switches[..ndev])
             .zip(&self.other[..ndev])
-            .zip(&mut lin.g[dev0..dev0 + ndev]);
+            .zip(lin.device_slopes_mut(ndev));
         for (k, (((pt, &sw), &other), gk)) in devs.enumerate() {
             let mut g = pt.g;
             if sw > relax && other != pt.piece {
