@@ -1300,3 +1300,15 @@ fn regen_beyond_converter_limit_converges_seed_3791647764761258138() {
     let (net, trains) = regen_heavy_case(seed);
     all_solvers_agree(&net, &trains).unwrap();
 }
+
+/// Known failure, found by `regen_heavy_random_networks_match_dense` in a clean-clone CI
+/// run (seed below): the dense reference solve from the flat start stops with
+/// `NoConvergence` after 38 iterations, KCL residual 3.05 A. It fails the same way on
+/// 772406e (before the fourth performance round), so it is not from that work; not yet
+/// diagnosed. Run with `cargo test --release -- --ignored regen_heavy_seed`.
+#[test]
+#[ignore = "known non-convergence, see the comment"]
+fn regen_heavy_seed_13035928567916804262_converges() {
+    let (net, trains) = regen_heavy_case(13035928567916804262);
+    all_solvers_agree(&net, &trains).unwrap();
+}
