@@ -24,7 +24,11 @@
 //! - fallbacks: warm start, then flat start, then a secant variant (constant-power
 //!   sinks linearised by their secant conductance i/u >= 0 instead of the negative
 //!   tangent, acceptance by validity only: a current-injection-like iteration that
-//!   can cross the residual hills the descent test refuses);
+//!   can cross the residual hills the descent test refuses), then, without motoring
+//!   demand, both from the curtailment start (trains at the middle of their
+//!   regeneration curtailment band, traction substations open: regeneration beyond
+//!   what the inverters may return is solved from above, where no local minimum of the
+//!   residual norm lies between the start and the solution);
 //! - convergence needs the raw (unclamped, not line-searched) Newton update below
 //!   `voltage_tolerance_rel` times the voltage scale, or its a-posteriori error bound
 //!   `q / (1 - q) |dV|` after two full steps contracting by `q` with no device changing
@@ -53,7 +57,7 @@
 use super::PowerFlowError;
 use super::device::{ConvModel, Piece, Point, SubModel, TrainModel};
 use super::linear::{DenseLu, LinearSolverKind, NO_SLOT, Singular, SparseLu};
-use super::network::{Network, TrainInjection};
+use super::network::{Network, SubstationKind, TrainInjection};
 use super::solution::{
     ConverterResult, ConverterState, PowerBalance, PowerFlowSolution, SubstationResult,
     SubstationState, TrainResult, TrainState,
@@ -1117,6 +1121,8 @@ pub struct PowerFlowSolver {
     two: Vec<[u32; 2]>,
     /// Flat start of the current network (computed only when needed).
     flat: Vec<f64>,
+    /// Curtailment start of the current network (computed only when needed).
+    curtailment: Vec<f64>,
     lo_v: Vec<f64>,
     /// Result vectors being built (swapped with the output's when accepted).
     scratch: PowerFlowSolution,
@@ -1307,8 +1313,12 @@ impl PowerFlowSolver {
                 max_kcl_residual_a: max_f,
             },
         };
-        if !trains.iter().any(|t| t.requested_power_w > 0.0) {
-            return Err(fail_err(last_fail, ctx.total, self.st.cur.max_f));
+        let motoring = trains.iter().any(|t| t.requested_power_w > 0.0);
+        if !motoring {
+            return match self.attempt_from_curtailment(ctx, 1.0) {
+                Ok(it) => self.build_solution(ctx, 1.0, false, it, out),
+                Err(_) => Err(fail_err(last_fail, ctx.total, self.st.cur.max_f)),
+            };
         }
 
         // Continuation on a common scale of all motoring demands, from zero up, each
@@ -1320,6 +1330,7 @@ impl PowerFlowSolver {
         let mut lo_it = match self
             .attempt(ctx, 0.0, flat, false)
             .or_else(|_| self.attempt(ctx, 0.0, flat, true))
+            .or_else(|_| self.attempt_from_curtailment(ctx, 0.0))
         {
             Ok(it) => it,
             Err(f) => return Err(fail_err(f, ctx.total, self.st.cur.max_f)),
@@ -1386,6 +1397,78 @@ impl PowerFlowSolver {
             },
             limits: t.limits,
         }));
+    }
+
+    /// Newton, then the secant variant, with motoring demands scaled by `scale`, from
+    /// the curtailment start (see [`Self::curtailment_start`]).
+    fn attempt_from_curtailment(&mut self, ctx: &mut Ctx, scale: f64) -> Result<usize, Fail> {
+        let mut start = std::mem::take(&mut self.curtailment);
+        let r = match self.curtailment_start(ctx, &mut start) {
+            Ok(()) => self
+                .attempt(ctx, scale, &start, false)
+                .or_else(|_| self.attempt(ctx, scale, &start, true)),
+            Err(_) => Err(Fail::Singular),
+        };
+        self.curtailment = start;
+        r
+    }
+
+    /// Start for regeneration that only curtailment can absorb: every train a weak
+    /// source of the middle of its curtailment band (of `v_ref` without one), traction
+    /// substations and converters open (MVDC stations as in the flat start), plus
+    /// leakage. From the flat start Newton can stop in a local minimum of the residual
+    /// norm that is not a solution: an inverter at its power limit (a constant-power
+    /// sink, whose current falls faster with voltage than the trains') nearly
+    /// balancing the regenerated power, while the solution lies up in the curtailment
+    /// band; from above, the residual leads down to it.
+    fn curtailment_start(&mut self, ctx: &Ctx, start: &mut Vec<f64>) -> Result<(), PowerFlowError> {
+        let (net, trains, params, v_ref) = (ctx.net, ctx.trains, ctx.params, ctx.v_ref);
+        start.clear();
+        start.resize(net.node_count, 0.0);
+        let r = net.reference_node;
+        let gt = 1.0 / params.flat_start_train_resistance_ohm;
+        for t in trains {
+            let l = &t.limits;
+            let u = if l.has_regen_curtailment() {
+                0.5 * (l.regen_curtail_start_v + l.regen_curtail_end_v)
+            } else {
+                v_ref
+            };
+            if t.pos_node != r {
+                start[t.pos_node] += u * gt;
+            }
+            if t.neg_node != r {
+                start[t.neg_node] -= u * gt;
+            }
+        }
+        // MVDC stations (bidirectional) stay E behind R, as in the flat start.
+        let (ns, nt) = (net.substations.len(), trains.len());
+        for (k, s) in net.substations.iter().enumerate() {
+            let g = match s.kind {
+                SubstationKind::Bidirectional { .. } => 1.0 / s.kind.internal_resistance_ohm(),
+                _ => 0.0,
+            };
+            if g > 0.0 {
+                let c = s.kind.no_load_v() * g;
+                if s.pos_node != r {
+                    start[s.pos_node] += c;
+                }
+                if s.neg_node != r {
+                    start[s.neg_node] -= c;
+                }
+            }
+            self.lin.set_device(k, g);
+        }
+        let lin = &mut self.lin;
+        for k in 0..nt {
+            lin.set_device(ns + k, gt);
+        }
+        for k in 0..net.converters.len() {
+            lin.set_device(ns + nt + k, 0.0);
+            lin.set_conv_in(k, 0.0);
+            lin.set_coupling(k, 0.0);
+        }
+        lin.solve(start).map_err(|_| PowerFlowError::SingularSystem)
     }
 
     /// Linear start: substations as E behind Rs (ignoring the diodes), trains as weak
@@ -1761,7 +1844,7 @@ fn voltage_cap(net: &Network, trains: &[TrainInjection]) -> f64 {
     let mut cap: f64 = 0.0;
     for s in &net.substations {
         cap = cap.max(s.kind.no_load_v());
-        if let super::network::SubstationKind::Reversible {
+        if let SubstationKind::Reversible {
             inversion_threshold_v,
             ..
         } = s.kind

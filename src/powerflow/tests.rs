@@ -1286,28 +1286,107 @@ fn too_wide_front_falls_back_to_pivoted_lu() {
     }
 }
 
-/// Known failure, found by `regen_heavy_random_networks_match_dense` (seed below): five
-/// regenerating trains (2.25 MW) behind a blocked diode substation and one MVDC-fed
-/// converter whose return limit (2.21 MW) binds, so the trains must curtail near
-/// 1800 V. Newton stalls at the converter's kink (its step towards the curtailment band
-/// climbs a residual hill the line search refuses, then the converter toggles between
-/// droop and constant-power sink), and the secant variant creeps up 1.5 V per iteration
-/// until the stall limit. Run with `cargo test --release -- --ignored regen_beyond`.
+/// Regression (seeds 8839666509678180854 and 13035928567916804262 of
+/// `regen_heavy_random_networks_match_dense` failed with `NoConvergence`): a train
+/// regenerates slightly more than a reversible substation's inverter may return, so
+/// the solution is the train curtailing just above 1800 V. Newton from the flat start
+/// stopped at the inverter's power-limit kink near 1735 V, a local minimum of the
+/// residual norm (above the kink the inverter is a constant-power sink whose current
+/// falls faster with voltage than the train's, so the residual grows towards the
+/// solution); it failed for limits of 673 to 677 kW here, and converges from the
+/// curtailment start. Hand check at 675 kW: 710.5 kW DC behind Rs (95 %); the train's
+/// 727 kW less the rail loss (about 403 A over 0.055 ohm, 8.9 kW) is 718.1 kW at the
+/// busbar against 710.5 + 4.0 kW (Rs loss at about 401 A) absorbed: 3.6 kW (0.5 %)
+/// curtailed, 1800 + 150 V * 3.6 / 727 = 1800.7 V. At 678 kW the inverter takes it all
+/// below its limit, at 1733.5 V: the solution jumps by 67 V (a fold of the solution
+/// branch, which a continuation on the power could not follow).
 #[test]
-#[ignore = "known non-convergence, see the comment"]
+fn regen_beyond_inverter_limit_curtails_the_train() {
+    let case = |max_inversion_power_w| {
+        let mut net = Network::new(3, 0);
+        net.add_branch(1, 0, 0.055);
+        let kind = SubstationKind::Reversible {
+            no_load_v: 1620.0,
+            internal_resistance_ohm: 0.025,
+            inversion_threshold_v: 1700.0,
+            max_inversion_power_w,
+            inversion_efficiency: 0.95,
+        };
+        net.add_substation("S", 2, 1, kind);
+        (net, [train(2, 0, -727e3, nominal())])
+    };
+    for kind in BOTH {
+        let p = params(kind);
+        let (net, trains) = case(675e3);
+        let s = solve(&net, &trains, &p, None).unwrap();
+        check_solution(&net, &trains, &s, &p);
+        assert_eq!(s.substations[0].state, SubstationState::AtLimit, "{kind:?}");
+        assert!(
+            rel(s.returned_power_w, 675e3) <= 1e-9,
+            "{}",
+            s.returned_power_w
+        );
+        let t = &s.trains[0];
+        assert_eq!(t.state, TrainState::Curtailed, "{kind:?}");
+        assert!((t.voltage_v - 1800.7).abs() <= 0.1, "{}", t.voltage_v);
+
+        let (net, trains) = case(678e3);
+        let s = solve(&net, &trains, &p, None).unwrap();
+        check_solution(&net, &trains, &s, &p);
+        assert_eq!(
+            s.substations[0].state,
+            SubstationState::Inverting,
+            "{kind:?}"
+        );
+        assert_eq!(s.trains[0].state, TrainState::Regenerating, "{kind:?}");
+        assert!(
+            (s.trains[0].voltage_v - 1733.5).abs() <= 0.1,
+            "{}",
+            s.trains[0].voltage_v
+        );
+    }
+}
+
+/// Regression (seed 13694753966272840962 of `regen_heavy_random_networks_match_dense`):
+/// the same trap with an MVDC grid feeding converters; the curtailment start keeps the
+/// MVDC stations as sources (opened, their grid floats and no converter input is
+/// valid).
+#[test]
+fn regen_heavy_seed_13694753966272840962_converges() {
+    let (net, trains) = regen_heavy_case(13694753966272840962);
+    all_solvers_agree(&net, &trains).unwrap();
+}
+
+/// Five regenerating trains (2.25 MW) behind a blocked diode substation and one MVDC-fed
+/// converter whose return limit (2.21 MW) binds, so the trains must curtail near
+/// 1800 V; from the flat start Newton stalls at the converter's kink (see
+/// `regen_beyond_inverter_limit_curtails_the_train`); it converges from the
+/// curtailment start.
+#[test]
 fn regen_beyond_converter_limit_converges_seed_3791647764761258138() {
     let seed = 3791647764761258138u64;
     let (net, trains) = regen_heavy_case(seed);
     all_solvers_agree(&net, &trains).unwrap();
 }
 
-/// Known failure, found by `regen_heavy_random_networks_match_dense` in a clean-clone CI
-/// run (seed below): the dense reference solve from the flat start stops with
-/// `NoConvergence` after 38 iterations, KCL residual 3.05 A. It fails the same way on
-/// 772406e (before the fourth performance round), so it is not from that work; not yet
-/// diagnosed. Run with `cargo test --release -- --ignored regen_heavy_seed`.
+/// Known failure (seed below, one of 300,000 regen-heavy cases still failing after the
+/// curtailment start): a train regenerating 1.03 MW at a reversible substation whose
+/// inverter limit (0.98 MW) binds; the rest must go to a second reversible substation
+/// whose inversion threshold (1701 V) is 45 V above the first one's limit kink, where
+/// Newton stops (the same local minimum of the residual norm, with the solution
+/// between the kink and the curtailment band, so neither start leads to it). Run with
+/// `cargo test --release -- --ignored regen_heavy_seed`.
 #[test]
 #[ignore = "known non-convergence, see the comment"]
+fn regen_heavy_seed_14552070856293705605_converges() {
+    let (net, trains) = regen_heavy_case(14552070856293705605);
+    all_solvers_agree(&net, &trains).unwrap();
+}
+
+/// Regression (a clean-clone CI run failed on this seed of
+/// `regen_heavy_random_networks_match_dense`: `NoConvergence` after 38 iterations,
+/// 3.05 A): the trap of `regen_beyond_inverter_limit_curtails_the_train`.
+#[test]
 fn regen_heavy_seed_13035928567916804262_converges() {
     let (net, trains) = regen_heavy_case(13035928567916804262);
     all_solvers_agree(&net, &trains).unwrap();
