@@ -25,10 +25,11 @@
 //!   sinks linearised by their secant conductance i/u >= 0 instead of the negative
 //!   tangent, acceptance by validity only: a current-injection-like iteration that
 //!   can cross the residual hills the descent test refuses), then, without motoring
-//!   demand, both from the curtailment start (trains at the middle of their
-//!   regeneration curtailment band, traction substations open: regeneration beyond
-//!   what the inverters may return is solved from above, where no local minimum of the
-//!   residual norm lies between the start and the solution);
+//!   demand, both from raised starts (trains at the middle of their regeneration
+//!   curtailment band, then just above the highest inversion threshold; traction
+//!   substations open): regeneration beyond what an inverter may return is solved from
+//!   above, where no local minimum of the residual norm lies between the start and the
+//!   solution;
 //! - convergence needs the raw (unclamped, not line-searched) Newton update below
 //!   `voltage_tolerance_rel` times the voltage scale, or its a-posteriori error bound
 //!   `q / (1 - q) |dV|` after two full steps contracting by `q` with no device changing
@@ -1101,6 +1102,23 @@ impl NewtonState {
     }
 }
 
+/// Starts for regeneration that the substations cannot take at the flat start's
+/// voltages. From the flat start Newton can stop in a local minimum of the residual norm
+/// that is not a solution: an inverter at its power limit (a constant-power sink, whose
+/// current falls faster with voltage than the trains') nearly balancing the regenerated
+/// power, while the solution lies higher, in the trains' curtailment band or where
+/// another inverter starts to take current; from above, the residual leads down to it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum RaisedStart {
+    /// Trains at the middle of their curtailment band (at `v_ref` without one).
+    Curtailment,
+    /// Trains just above this voltage, the highest inversion threshold.
+    Inversion(f64),
+}
+
+/// [`RaisedStart::Inversion`]: relative margin above the highest inversion threshold.
+const RAISED_INVERSION_MARGIN: f64 = 0.005;
+
 /// Traction power-flow solver with reusable workspaces (one per thread).
 ///
 /// In a simulation loop keep one solver and two solutions, and alternate them:
@@ -1121,8 +1139,8 @@ pub struct PowerFlowSolver {
     two: Vec<[u32; 2]>,
     /// Flat start of the current network (computed only when needed).
     flat: Vec<f64>,
-    /// Curtailment start of the current network (computed only when needed).
-    curtailment: Vec<f64>,
+    /// Raised start of the current network (computed only when needed).
+    raised: Vec<f64>,
     lo_v: Vec<f64>,
     /// Result vectors being built (swapped with the output's when accepted).
     scratch: PowerFlowSolution,
@@ -1315,7 +1333,7 @@ impl PowerFlowSolver {
         };
         let motoring = trains.iter().any(|t| t.requested_power_w > 0.0);
         if !motoring {
-            return match self.attempt_from_curtailment(ctx, 1.0) {
+            return match self.attempt_from_raised(ctx, 1.0) {
                 Ok(it) => self.build_solution(ctx, 1.0, false, it, out),
                 Err(_) => Err(fail_err(last_fail, ctx.total, self.st.cur.max_f)),
             };
@@ -1330,7 +1348,7 @@ impl PowerFlowSolver {
         let mut lo_it = match self
             .attempt(ctx, 0.0, flat, false)
             .or_else(|_| self.attempt(ctx, 0.0, flat, true))
-            .or_else(|_| self.attempt_from_curtailment(ctx, 0.0))
+            .or_else(|_| self.attempt_from_raised(ctx, 0.0))
         {
             Ok(it) => it,
             Err(f) => return Err(fail_err(f, ctx.total, self.st.cur.max_f)),
@@ -1400,28 +1418,52 @@ impl PowerFlowSolver {
     }
 
     /// Newton, then the secant variant, with motoring demands scaled by `scale`, from
-    /// the curtailment start (see [`Self::curtailment_start`]).
-    fn attempt_from_curtailment(&mut self, ctx: &mut Ctx, scale: f64) -> Result<usize, Fail> {
-        let mut start = std::mem::take(&mut self.curtailment);
-        let r = match self.curtailment_start(ctx, &mut start) {
-            Ok(()) => self
-                .attempt(ctx, scale, &start, false)
-                .or_else(|_| self.attempt(ctx, scale, &start, true)),
-            Err(_) => Err(Fail::Singular),
-        };
-        self.curtailment = start;
+    /// the raised starts (see [`RaisedStart`]): the curtailment start, then, when there
+    /// are inverters, the inversion start.
+    fn attempt_from_raised(&mut self, ctx: &mut Ctx, scale: f64) -> Result<usize, Fail> {
+        let highest_inversion_v = ctx
+            .net
+            .substations
+            .iter()
+            .filter_map(|s| match s.kind {
+                SubstationKind::Reversible {
+                    inversion_threshold_v,
+                    ..
+                } => Some(inversion_threshold_v),
+                _ => None,
+            })
+            .reduce(f64::max);
+        let mut start = std::mem::take(&mut self.raised);
+        let mut r = self.attempt_from_level(ctx, scale, RaisedStart::Curtailment, &mut start);
+        if let (Err(_), Some(u)) = (&r, highest_inversion_v) {
+            r = self.attempt_from_level(ctx, scale, RaisedStart::Inversion(u), &mut start);
+        }
+        self.raised = start;
         r
     }
 
-    /// Start for regeneration that only curtailment can absorb: every train a weak
-    /// source of the middle of its curtailment band (of `v_ref` without one), traction
-    /// substations and converters open (MVDC stations as in the flat start), plus
-    /// leakage. From the flat start Newton can stop in a local minimum of the residual
-    /// norm that is not a solution: an inverter at its power limit (a constant-power
-    /// sink, whose current falls faster with voltage than the trains') nearly
-    /// balancing the regenerated power, while the solution lies up in the curtailment
-    /// band; from above, the residual leads down to it.
-    fn curtailment_start(&mut self, ctx: &Ctx, start: &mut Vec<f64>) -> Result<(), PowerFlowError> {
+    fn attempt_from_level(
+        &mut self,
+        ctx: &mut Ctx,
+        scale: f64,
+        level: RaisedStart,
+        start: &mut Vec<f64>,
+    ) -> Result<usize, Fail> {
+        self.raised_start(ctx, level, start)
+            .map_err(|_| Fail::Singular)?;
+        self.attempt(ctx, scale, start, false)
+            .or_else(|_| self.attempt(ctx, scale, start, true))
+    }
+
+    /// A raised start (see [`RaisedStart`]): every train a weak source of the start's
+    /// level, traction substations and converters open (MVDC stations as in the flat
+    /// start), plus leakage.
+    fn raised_start(
+        &mut self,
+        ctx: &Ctx,
+        level: RaisedStart,
+        start: &mut Vec<f64>,
+    ) -> Result<(), PowerFlowError> {
         let (net, trains, params, v_ref) = (ctx.net, ctx.trains, ctx.params, ctx.v_ref);
         start.clear();
         start.resize(net.node_count, 0.0);
@@ -1429,10 +1471,12 @@ impl PowerFlowSolver {
         let gt = 1.0 / params.flat_start_train_resistance_ohm;
         for t in trains {
             let l = &t.limits;
-            let u = if l.has_regen_curtailment() {
-                0.5 * (l.regen_curtail_start_v + l.regen_curtail_end_v)
-            } else {
-                v_ref
+            let u = match level {
+                RaisedStart::Curtailment if l.has_regen_curtailment() => {
+                    0.5 * (l.regen_curtail_start_v + l.regen_curtail_end_v)
+                }
+                RaisedStart::Curtailment => v_ref,
+                RaisedStart::Inversion(u) => u * (1.0 + RAISED_INVERSION_MARGIN),
             };
             if t.pos_node != r {
                 start[t.pos_node] += u * gt;

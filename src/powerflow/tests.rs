@@ -1369,15 +1369,15 @@ fn regen_beyond_converter_limit_converges_seed_3791647764761258138() {
     all_solvers_agree(&net, &trains).unwrap();
 }
 
-/// Known failure (seed below, one of 300,000 regen-heavy cases still failing after the
-/// curtailment start): a train regenerating 1.03 MW at a reversible substation whose
-/// inverter limit (0.98 MW) binds; the rest must go to a second reversible substation
-/// whose inversion threshold (1701 V) is 45 V above the first one's limit kink, where
-/// Newton stops (the same local minimum of the residual norm, with the solution
-/// between the kink and the curtailment band, so neither start leads to it). Run with
-/// `cargo test --release -- --ignored regen_heavy_seed`.
+/// Regression (seed 14552070856293705605 of `regen_heavy_random_networks_match_dense`,
+/// the one case of 300,000 in a scan that the curtailment start did not solve): a train
+/// regenerating 1.03 MW at a reversible substation whose inverter limit (0.98 MW)
+/// binds; the rest must go to a second reversible substation whose inversion threshold
+/// (1701 V) lies 45 V above the first one's limit kink, where Newton stops. The
+/// solution lies between that kink and the curtailment band, so neither the flat nor the
+/// curtailment start leads to it; the inversion start (just above the highest inversion
+/// threshold) does.
 #[test]
-#[ignore = "known non-convergence, see the comment"]
 fn regen_heavy_seed_14552070856293705605_converges() {
     let (net, trains) = regen_heavy_case(14552070856293705605);
     all_solvers_agree(&net, &trains).unwrap();
