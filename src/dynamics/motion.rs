@@ -243,6 +243,12 @@ pub struct TrainMotion<'a> {
     /// it several times at the same state (end of a substep, mode decision, next
     /// substep's events).
     onset_cache: Cell<Option<OnsetCache>>,
+    /// Last state (s, v) bits at which [`TrainMotion::onset_proven_below`] held, and the
+    /// lowest floor it was proven for there. The proof holds for every higher floor too,
+    /// and the integrator asks at the same state with floors at or above it (the end of a
+    /// substep with its negative event value, then the mode decision and the next
+    /// substep's events with zero).
+    onset_below_cache: Cell<Option<(u64, u64, f64)>>,
     /// Last [`TrainMotion::segment_at`] result and the chainages `[lo, hi)` over which
     /// the track lookups return the same: the integrator asks for nearby chainages over
     /// and over within one substep.
@@ -430,6 +436,7 @@ impl<'a> TrainMotion<'a> {
             stopped_at_s: None,
             supply_limit_w: f64::INFINITY,
             onset_cache: Cell::new(None),
+            onset_below_cache: Cell::new(None),
             segment_cache: Cell::new(None),
             limit_cache: Cell::new(None),
             sorted_targets,
@@ -463,6 +470,7 @@ impl<'a> TrainMotion<'a> {
             // The brake onset depends on the targets: a cached value is stale.
             self.targets[i].pos_m = end_m;
             self.onset_cache.set(None);
+            self.onset_below_cache.set(None);
         }
         self.decide();
     }
@@ -708,7 +716,15 @@ impl<'a> TrainMotion<'a> {
         {
             return (g, target);
         }
+        if let Some((ks, kv, proven)) = self.onset_below_cache.get()
+            && (ks, kv) == key
+            && floor >= proven
+        {
+            // Proven below a floor no higher than this one, at this state: below this too.
+            return (f64::NEG_INFINITY, None);
+        }
         if floor > f64::NEG_INFINITY && self.onset_proven_below(s, v, floor) {
+            self.onset_below_cache.set(Some((key.0, key.1, floor)));
             return (f64::NEG_INFINITY, None);
         }
         let r = self.brake_onset_uncached(s, v);
@@ -726,6 +742,9 @@ impl<'a> TrainMotion<'a> {
     /// zero: rounding is monotone, `v^2 - vt^2 <= v^2` and the other operations are
     /// monotone in the target speed and chainage. So once that falls below `floor`, it
     /// does for every target beyond.
+    ///
+    /// If it holds for a floor, it holds for every higher one: the scan stops no later and
+    /// finds no more targets above.
     fn onset_proven_below(&self, s: f64, v: f64, floor: f64) -> bool {
         let (decel, build_up, bounded) = self.onset_bound_params;
         if !bounded {
