@@ -261,6 +261,10 @@ pub struct TrainMotion<'a> {
     /// [`TrainParams::mass_effective_kg`] and [`TrainParams::weight_t`], fixed per train.
     mass_effective_kg: f64,
     weight_t: f64,
+    /// Last [`TrainMotion::speed_cap_ms`]: the chainage bits and the cap. It is a pure
+    /// function of the chainage while the targets stay the same; the mode decision and
+    /// the next substep's events ask for it at the same state.
+    cap_cache: Cell<Option<(u64, f64)>>,
     /// Last speed limit under the train, see [`TrainMotion::speed_limit_under_train_ms`].
     limit_cache: Cell<Option<LimitCache>>,
 }
@@ -439,6 +443,7 @@ impl<'a> TrainMotion<'a> {
             onset_below_cache: Cell::new(None),
             segment_cache: Cell::new(None),
             limit_cache: Cell::new(None),
+            cap_cache: Cell::new(None),
             sorted_targets,
             onset_bound_params: onset_bound_params(params),
             mass_effective_kg: params.mass_effective_kg(),
@@ -471,6 +476,7 @@ impl<'a> TrainMotion<'a> {
             self.targets[i].pos_m = end_m;
             self.onset_cache.set(None);
             self.onset_below_cache.set(None);
+            self.cap_cache.set(None);
         }
         self.decide();
     }
@@ -620,6 +626,11 @@ impl<'a> TrainMotion<'a> {
     /// speed, and any limit drop just ahead (so a target reached at its chainage holds).
     fn speed_cap_ms(&self) -> f64 {
         let s = self.y[0];
+        if let Some((ks, cap)) = self.cap_cache.get()
+            && ks == s.to_bits()
+        {
+            return cap;
+        }
         let mut cap = self
             .speed_limit_under_train_ms(s)
             .min(self.params.max_speed_ms);
@@ -628,6 +639,7 @@ impl<'a> TrainMotion<'a> {
                 cap = cap.min(t.speed_ms);
             }
         }
+        self.cap_cache.set(Some((s.to_bits(), cap)));
         cap
     }
 
@@ -1144,6 +1156,9 @@ impl<'a> TrainMotion<'a> {
         f
     }
 
+    // Inlined into the RK4 stages: the call and the returned array cost more than the
+    // body at this many calls.
+    #[inline(always)]
     fn derivative(&self, control: Control, seg: Segment, t: f64, y: &State) -> State {
         let v = y[1];
         if control == Control::Stopped {
