@@ -680,6 +680,9 @@ impl<'a> TrainMotion<'a> {
     /// others get the exact [`braking_distance_m`], in the original order and with the
     /// original arithmetic: the result is the same, bit for bit. The natural
     /// deceleration is needed only for those exact evaluations.
+    // Kept out of line: it runs rarely, and the cheap cached and proven paths of
+    // `brake_onset_unless_below` inline without its register saves.
+    #[inline(never)]
     fn brake_onset_uncached(&self, s: f64, v: f64) -> (f64, Option<usize>) {
         let p = self.params;
         let (decel, build_up, bounded) = self.onset_bound_params;
@@ -721,6 +724,7 @@ impl<'a> TrainMotion<'a> {
     /// None)` when the upper bounds of the scan prove the value below `floor`: then
     /// `floor.max(g)` is the same either way (for a `floor` that is not NaN), and so is
     /// `g >= 0.0` for a `floor` of zero. `floor = -inf` always gives the exact value.
+    #[inline]
     fn brake_onset_unless_below(&self, s: f64, v: f64, floor: f64) -> (f64, Option<usize>) {
         let key = (s.to_bits(), v.to_bits());
         if let Some((ks, kv, g, target)) = self.onset_cache.get()
