@@ -243,6 +243,12 @@ pub struct TrainMotion<'a> {
     /// it several times at the same state (end of a substep, mode decision, next
     /// substep's events).
     onset_cache: Cell<Option<OnsetCache>>,
+    /// Last state (s, v) bits at which [`TrainMotion::onset_proven_below`] held, and the
+    /// lowest floor it was proven for there. The proof holds for every higher floor too,
+    /// and the integrator asks at the same state with floors at or above it (the end of a
+    /// substep with its negative event value, then the mode decision and the next
+    /// substep's events with zero).
+    onset_below_cache: Cell<Option<(u64, u64, f64)>>,
     /// Last [`TrainMotion::segment_at`] result and the chainages `[lo, hi)` over which
     /// the track lookups return the same: the integrator asks for nearby chainages over
     /// and over within one substep.
@@ -255,6 +261,10 @@ pub struct TrainMotion<'a> {
     /// [`TrainParams::mass_effective_kg`] and [`TrainParams::weight_t`], fixed per train.
     mass_effective_kg: f64,
     weight_t: f64,
+    /// Last [`TrainMotion::speed_cap_ms`]: the chainage bits and the cap. It is a pure
+    /// function of the chainage while the targets stay the same; the mode decision and
+    /// the next substep's events ask for it at the same state.
+    cap_cache: Cell<Option<(u64, f64)>>,
     /// Last speed limit under the train, see [`TrainMotion::speed_limit_under_train_ms`].
     limit_cache: Cell<Option<LimitCache>>,
 }
@@ -430,8 +440,10 @@ impl<'a> TrainMotion<'a> {
             stopped_at_s: None,
             supply_limit_w: f64::INFINITY,
             onset_cache: Cell::new(None),
+            onset_below_cache: Cell::new(None),
             segment_cache: Cell::new(None),
             limit_cache: Cell::new(None),
+            cap_cache: Cell::new(None),
             sorted_targets,
             onset_bound_params: onset_bound_params(params),
             mass_effective_kg: params.mass_effective_kg(),
@@ -463,6 +475,8 @@ impl<'a> TrainMotion<'a> {
             // The brake onset depends on the targets: a cached value is stale.
             self.targets[i].pos_m = end_m;
             self.onset_cache.set(None);
+            self.onset_below_cache.set(None);
+            self.cap_cache.set(None);
         }
         self.decide();
     }
@@ -612,6 +626,11 @@ impl<'a> TrainMotion<'a> {
     /// speed, and any limit drop just ahead (so a target reached at its chainage holds).
     fn speed_cap_ms(&self) -> f64 {
         let s = self.y[0];
+        if let Some((ks, cap)) = self.cap_cache.get()
+            && ks == s.to_bits()
+        {
+            return cap;
+        }
         let mut cap = self
             .speed_limit_under_train_ms(s)
             .min(self.params.max_speed_ms);
@@ -620,6 +639,7 @@ impl<'a> TrainMotion<'a> {
                 cap = cap.min(t.speed_ms);
             }
         }
+        self.cap_cache.set(Some((s.to_bits(), cap)));
         cap
     }
 
@@ -660,6 +680,9 @@ impl<'a> TrainMotion<'a> {
     /// others get the exact [`braking_distance_m`], in the original order and with the
     /// original arithmetic: the result is the same, bit for bit. The natural
     /// deceleration is needed only for those exact evaluations.
+    // Kept out of line: it runs rarely, and the cheap cached and proven paths of
+    // `brake_onset_unless_below` inline without its register saves.
+    #[inline(never)]
     fn brake_onset_uncached(&self, s: f64, v: f64) -> (f64, Option<usize>) {
         let p = self.params;
         let (decel, build_up, bounded) = self.onset_bound_params;
@@ -701,6 +724,7 @@ impl<'a> TrainMotion<'a> {
     /// None)` when the upper bounds of the scan prove the value below `floor`: then
     /// `floor.max(g)` is the same either way (for a `floor` that is not NaN), and so is
     /// `g >= 0.0` for a `floor` of zero. `floor = -inf` always gives the exact value.
+    #[inline]
     fn brake_onset_unless_below(&self, s: f64, v: f64, floor: f64) -> (f64, Option<usize>) {
         let key = (s.to_bits(), v.to_bits());
         if let Some((ks, kv, g, target)) = self.onset_cache.get()
@@ -708,7 +732,15 @@ impl<'a> TrainMotion<'a> {
         {
             return (g, target);
         }
+        if let Some((ks, kv, proven)) = self.onset_below_cache.get()
+            && (ks, kv) == key
+            && floor >= proven
+        {
+            // Proven below a floor no higher than this one, at this state: below this too.
+            return (f64::NEG_INFINITY, None);
+        }
         if floor > f64::NEG_INFINITY && self.onset_proven_below(s, v, floor) {
+            self.onset_below_cache.set(Some((key.0, key.1, floor)));
             return (f64::NEG_INFINITY, None);
         }
         let r = self.brake_onset_uncached(s, v);
@@ -726,6 +758,9 @@ impl<'a> TrainMotion<'a> {
     /// zero: rounding is monotone, `v^2 - vt^2 <= v^2` and the other operations are
     /// monotone in the target speed and chainage. So once that falls below `floor`, it
     /// does for every target beyond.
+    ///
+    /// If it holds for a floor, it holds for every higher one: the scan stops no later and
+    /// finds no more targets above.
     fn onset_proven_below(&self, s: f64, v: f64, floor: f64) -> bool {
         let (decel, build_up, bounded) = self.onset_bound_params;
         if !bounded {
@@ -1125,6 +1160,9 @@ impl<'a> TrainMotion<'a> {
         f
     }
 
+    // Inlined into the RK4 stages: the call and the returned array cost more than the
+    // body at this many calls.
+    #[inline(always)]
     fn derivative(&self, control: Control, seg: Segment, t: f64, y: &State) -> State {
         let v = y[1];
         if control == Control::Stopped {
