@@ -104,11 +104,12 @@ impl Prefix {
     /// Sums of the `k` samples ending before index `j` (samples `j - k .. j`), for
     /// `j = k ..= n`, as `(j, sum, sum of squares)`. Requires `1 <= k <= n`.
     fn windows(&self, k: usize) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
-        (k..self.values.len()).map(move |j| {
-            let s = self.values[j].minus(self.values[j - k]);
-            let q = self.squares[j].minus(self.squares[j - k]);
-            (j, s, q)
-        })
+        // Slices zipped rather than indexed: no bounds check per window.
+        let ends = self.values[k..].iter().zip(&self.squares[k..]);
+        let starts = self.values.iter().zip(&self.squares);
+        ends.zip(starts)
+            .enumerate()
+            .map(move |(i, ((v, q), (v0, q0)))| (i + k, v.minus(*v0), q.minus(*q0)))
     }
 }
 
@@ -178,24 +179,30 @@ impl<'a> Series<'a> {
     pub fn stats(&self) -> RunStats {
         let n = self.samples.len() as f64;
         let (mut max_i, mut min_i) = (0, 0);
+        let (mut max, mut min) = (self.samples[0], self.samples[0]);
+        // One pass: the two compensated sums are the same folds, term by term, as
+        // separate `sum` calls would make.
+        let (mut total, mut total_sq) = (Dd::default(), Dd::default());
         for (i, &x) in self.samples.iter().enumerate() {
-            if x > self.samples[max_i] {
-                max_i = i;
+            if x > max {
+                (max, max_i) = (x, i);
             }
-            if x < self.samples[min_i] {
-                min_i = i;
+            if x < min {
+                (min, min_i) = (x, i);
             }
+            total = total.add(x);
+            total_sq = total_sq.add(x * x);
         }
         // Mean and RMS of a zero-order-hold signal: (1/T) sum x_i dt = (1/n) sum x_i and
         // sqrt((1/n) sum x_i^2), the thermal-equivalent current of rectifier rating
         // practice (IEC 60146-1-1 / EN 50328; domain.md section 4).
-        let mean = sum(self.samples.iter().copied()) / n;
-        let mean_square = sum(self.samples.iter().map(|x| x * x)) / n;
+        let mean = total.value() / n;
+        let mean_square = total_sq.value() / n;
         RunStats {
             duration_s: self.duration_s(),
-            max: self.samples[max_i],
+            max,
             max_at_s: self.time_s(max_i),
-            min: self.samples[min_i],
+            min,
             min_at_s: self.time_s(min_i),
             mean,
             rms: mean_square.max(0.0).sqrt(),
@@ -238,7 +245,10 @@ impl<'a> Series<'a> {
         }
         let n = self.samples.len();
         let prefix = Prefix::new(self.samples);
-        let whole = self.stats();
+        // Whole-run mean and RMS as `stats` gives them: its compensated sums are the
+        // same folds as the last prefix sums, so they are read off instead of redone.
+        let whole_mean = prefix.values[n].value() / n as f64;
+        let whole_rms = (prefix.squares[n].value() / n as f64).max(0.0).sqrt();
         let out = windows_s
             .iter()
             .map(|&duration_s| {
@@ -248,9 +258,9 @@ impl<'a> Series<'a> {
                         duration_s,
                         effective_duration_s: self.duration_s(),
                         window_longer_than_run: true,
-                        max_mean: whole.mean,
+                        max_mean: whole_mean,
                         max_mean_end_s: self.time_s(n),
-                        max_rms: whole.rms,
+                        max_rms: whole_rms,
                         max_rms_end_s: self.time_s(n),
                     };
                 }
