@@ -204,17 +204,27 @@ impl SupplySystem {
         let net = &mut step.net;
         net.node_count = base_nodes + 2 * trains.len();
         net.branches.truncate(self.base.branches.len());
-        self.order.clear();
-        self.order.extend(0..trains.len());
-        // A total order (ties broken by index), so the unstable sort, which needs no
-        // buffer, gives the stable sort's result.
-        self.order.sort_unstable_by(|&a, &b| {
+        // A total order (ties broken by index): the sorted permutation is unique, so any
+        // sorting method gives the stable sort's result.
+        let cmp = |&a: &usize, &b: &usize| {
             trains[a]
                 .track
                 .cmp(&trains[b].track)
                 .then(trains[a].chainage_m.total_cmp(&trains[b].chainage_m))
                 .then(a.cmp(&b))
-        });
+        };
+        // With as many trains as the previous step, its order (a permutation of 0..n) is
+        // nearly sorted still, as trains move little in a step: an insertion sort from it
+        // is about O(n). It gives up after a few shifts per train (the order changed a
+        // lot, e.g. trains renumbered) and leaves the rest to the full sort.
+        let reuse = self.order.len() == trains.len();
+        if !reuse {
+            self.order.clear();
+            self.order.extend(0..trains.len());
+        }
+        if !(reuse && insertion_sort(&mut self.order, 4 * trains.len() + 8, cmp)) {
+            self.order.sort_unstable_by(cmp);
+        }
         let mut next = 0;
         for (ti, chain) in self.chains.iter().enumerate() {
             let first = next;
@@ -244,6 +254,31 @@ impl SupplySystem {
     pub fn substation(&self, id: &str) -> Option<&PlacedSubstation> {
         self.substations.iter().find(|s| s.id == id)
     }
+}
+
+/// Sorts `v` by `cmp` (a total order) with insertion sort, giving up (and
+/// returning false, `v` then a permutation of its input) once more than `max_shifts`
+/// elements have been moved.
+fn insertion_sort(
+    v: &mut [usize],
+    max_shifts: usize,
+    cmp: impl Fn(&usize, &usize) -> std::cmp::Ordering,
+) -> bool {
+    let mut shifts = 0;
+    for i in 1..v.len() {
+        let x = v[i];
+        let mut j = i;
+        while j > 0 && cmp(&x, &v[j - 1]).is_lt() {
+            v[j] = v[j - 1];
+            j -= 1;
+            shifts += 1;
+        }
+        v[j] = x;
+        if shifts > max_shifts {
+            return false;
+        }
+    }
+    true
 }
 
 /// Adds the contact and rail segments of one track, with the trains on it (indices

@@ -310,3 +310,82 @@ fn feeding_zones_run_between_neighbouring_substations() {
     let sys = SupplySystem::new(&net, &["S2".into()]).unwrap();
     assert_eq!(sys.zone_names[sys.zone_of(0, 2000.0)], "S1..EU");
 }
+
+/// Reassembling from the previous step's train order (insertion sort, or the full sort
+/// when it gives up) builds the same network as a system that sorts from scratch, as
+/// trains creep along, coincide, jump, swap places in the list and come and go.
+#[test]
+fn reused_train_order_builds_the_same_network() {
+    let template = SupplySystem::new(&single_track(&two_diodes(), ""), &[]).unwrap();
+    let mut sys = template.clone();
+    let mut step = sys.workspace();
+    let mut state = 0x1234_5678_9ABC_DEF1u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let mut xs: Vec<f64> = (0..12).map(|k| 300.0 * k as f64).collect();
+    for _ in 0..500 {
+        let r = next();
+        match r % 10 {
+            0 => xs.push((r >> 8) as f64 % 4200.0 - 100.0),
+            1 if xs.len() > 1 => {
+                xs.remove((r >> 8) as usize % xs.len());
+            }
+            2 => {
+                let (a, b) = ((r >> 8) as usize % xs.len(), (r >> 16) as usize % xs.len());
+                xs.swap(a, b);
+            }
+            3 => {
+                let k = (r >> 8) as usize % xs.len();
+                xs[k] = 2000.0; // Coinciding trains, and a train at a feeding point.
+                xs[0] = 4000.0;
+            }
+            4 => xs.reverse(),
+            _ => {}
+        }
+        for x in &mut xs {
+            *x += (next() % 41) as f64 - 20.0;
+        }
+        let trains: Vec<TrainAt> = xs.iter().map(|&x| train(x, 1e6)).collect();
+        sys.assemble(&trains, &mut step).unwrap();
+        let mut fresh = template.clone();
+        let mut want = fresh.workspace();
+        fresh.assemble(&trains, &mut want).unwrap();
+        assert_eq!(step.net, want.net);
+        assert_eq!(step.injections, want.injections);
+    }
+}
+
+#[test]
+fn insertion_sort_matches_the_standard_sort_or_gives_up() {
+    let mut state = 0xDEAD_BEEF_0BAD_F00Du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for n in [0, 1, 2, 5, 30] {
+        for _ in 0..50 {
+            let keys: Vec<u64> = (0..n).map(|_| next() % 7).collect();
+            let cmp = |a: &usize, b: &usize| keys[*a].cmp(&keys[*b]).then(a.cmp(b));
+            let mut want: Vec<usize> = (0..n).collect();
+            want.sort_by(cmp);
+            let mut v: Vec<usize> = (0..n).rev().collect();
+            if insertion_sort(&mut v, n * n, cmp) {
+                assert_eq!(v, want);
+            } else {
+                panic!("n * n shifts are always enough");
+            }
+            let mut v: Vec<usize> = (0..n).rev().collect();
+            if !insertion_sort(&mut v, 2, cmp) {
+                // Gave up: still a permutation, which the full sort then finishes.
+                v.sort_by(cmp);
+            }
+            assert_eq!(v, want);
+        }
+    }
+}
