@@ -32,7 +32,25 @@ struct Cell {
 /// results come sorted by id.
 #[derive(Debug, Clone)]
 pub struct MeanUsefulVoltage<T = String, Z = String> {
-    cells: BTreeMap<T, BTreeMap<Z, Cell>>,
+    /// Index of each (train, zone) cell in `cells`.
+    index: BTreeMap<T, BTreeMap<Z, usize>>,
+    cells: Vec<Slot<T, Z>>,
+    /// The cell of the previous counted sample (`NONE` before the first).
+    last: usize,
+}
+
+const NONE: usize = usize::MAX;
+
+/// A cell with its keys and the cell that came next after it last time.
+#[derive(Debug, Clone)]
+struct Slot<T, Z> {
+    train: T,
+    zone: Z,
+    cell: Cell,
+    /// The cell of the sample that followed this one's last time (`NONE` if none yet):
+    /// a simulation books its trains in the same order every step, so this predicts
+    /// the next cell without a search most of the time.
+    next: usize,
 }
 
 /// EN 50388 mean useful voltage of one train over all zones.
@@ -64,7 +82,9 @@ pub struct ZoneUsefulVoltage<Z> {
 impl<T: Ord + Clone, Z: Ord + Clone> Default for MeanUsefulVoltage<T, Z> {
     fn default() -> Self {
         MeanUsefulVoltage {
-            cells: BTreeMap::new(),
+            index: BTreeMap::new(),
+            cells: Vec::new(),
+            last: NONE,
         }
     }
 }
@@ -103,14 +123,24 @@ impl<T: Ord + Clone, Z: Ord + Clone> MeanUsefulVoltage<T, Z> {
         if !(current_a > 0.0) {
             return Ok(false);
         }
-        let zones = match self.cells.get_mut(train) {
-            Some(z) => z,
-            None => self.cells.entry(train.to_owned()).or_default(),
+        let predicted = self.cells.get(self.last).map_or(NONE, |s| s.next);
+        let slot = match self.cells.get(predicted) {
+            Some(s)
+                if <T as Borrow<QT>>::borrow(&s.train) == train
+                    && <Z as Borrow<QZ>>::borrow(&s.zone) == zone =>
+            {
+                predicted
+            }
+            _ => {
+                let slot = self.find_or_insert(train, zone);
+                if let Some(prev) = self.cells.get_mut(self.last) {
+                    prev.next = slot;
+                }
+                slot
+            }
         };
-        let cell = match zones.get_mut(zone) {
-            Some(c) => c,
-            None => zones.entry(zone.to_owned()).or_default(),
-        };
+        self.last = slot;
+        let cell = &mut self.cells[slot].cell;
         // EN 50388: integrands U |I| and |I|, with |I| = I for traction samples.
         cell.ui = cell.ui.add(voltage_v * current_a * dt_s);
         cell.i = cell.i.add(current_a * dt_s);
@@ -118,13 +148,39 @@ impl<T: Ord + Clone, Z: Ord + Clone> MeanUsefulVoltage<T, Z> {
         Ok(true)
     }
 
+    /// The index in `cells` of the cell of (`train`, `zone`), a new one if none.
+    fn find_or_insert<QT, QZ>(&mut self, train: &QT, zone: &QZ) -> usize
+    where
+        T: Borrow<QT>,
+        Z: Borrow<QZ>,
+        QT: Ord + ToOwned<Owned = T> + ?Sized,
+        QZ: Ord + ToOwned<Owned = Z> + ?Sized,
+    {
+        let zones = match self.index.get_mut(train) {
+            Some(z) => z,
+            None => self.index.entry(train.to_owned()).or_default(),
+        };
+        if let Some(&slot) = zones.get(zone) {
+            return slot;
+        }
+        let slot = self.cells.len();
+        zones.insert(zone.to_owned(), slot);
+        self.cells.push(Slot {
+            train: train.to_owned(),
+            zone: zone.to_owned(),
+            cell: Cell::default(),
+            next: NONE,
+        });
+        slot
+    }
+
     /// Per train, over all zones: `integral U I dt / integral I dt`, sorted by train.
     pub fn per_train(&self) -> Vec<TrainUsefulVoltage<T>> {
-        self.cells
+        self.index
             .iter()
             .map(|(train, zones)| {
                 let (mut ui, mut i, mut t) = (Dd::default(), Dd::default(), Dd::default());
-                for c in zones.values() {
+                for c in zones.values().map(|&slot| &self.cells[slot].cell) {
                     ui = ui.add(c.ui.value());
                     i = i.add(c.i.value());
                     t = t.add(c.t.value());
@@ -151,8 +207,9 @@ impl<T: Ord + Clone, Z: Ord + Clone> MeanUsefulVoltage<T, Z> {
             t: Dd,
         }
         let mut zones: BTreeMap<&Z, Acc> = BTreeMap::new();
-        for train_zones in self.cells.values() {
-            for (zone, c) in train_zones {
+        for train_zones in self.index.values() {
+            for (zone, &slot) in train_zones {
+                let c = &self.cells[slot].cell;
                 let acc = zones.entry(zone).or_default();
                 let t = c.t.value();
                 acc.trains += 1;
@@ -223,6 +280,61 @@ mod tests {
         assert_eq!(names, ["Y", "Z"]);
         assert_eq!(z[0].mean_useful_voltage_v, Some(1500.0));
         assert!((z[1].mean_useful_voltage_v.unwrap() - 1300.0).abs() < 1e-9);
+    }
+
+    /// The predicted-cell lookup gives, bit for bit, what accumulating into a plain map
+    /// of maps gives: trains booked in a repeating order that changes now and then
+    /// (trains entering, leaving, changing zone), with coasting samples in between.
+    #[test]
+    fn predicted_cells_match_a_plain_map() {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut m: MeanUsefulVoltage<usize, usize> = MeanUsefulVoltage::new();
+        let mut plain: BTreeMap<usize, BTreeMap<usize, Cell>> = BTreeMap::new();
+        let mut on_line: Vec<(usize, usize)> = (0..8).map(|t| (t, t % 3)).collect();
+        for _ in 0..3000 {
+            let r = next();
+            match r % 20 {
+                0 => on_line.push(((r >> 8) as usize % 40, 0)),
+                1 if on_line.len() > 1 => {
+                    on_line.remove((r >> 8) as usize % on_line.len());
+                }
+                2 => {
+                    let k = (r >> 8) as usize % on_line.len();
+                    on_line[k].1 = (r >> 16) as usize % 5;
+                }
+                _ => {}
+            }
+            for &(train, zone) in &on_line {
+                let r = next();
+                let v = 1200.0 + (r % 600) as f64 * 0.37;
+                let i = ((r >> 16) % 4000) as f64 * 1.3 - 800.0;
+                let dt = 0.5 + ((r >> 40) % 3) as f64 * 0.25;
+                let counted = m.add(&train, &zone, v, i, dt).unwrap();
+                assert_eq!(counted, i > 0.0);
+                if i > 0.0 {
+                    let c = plain.entry(train).or_default().entry(zone).or_default();
+                    c.ui = c.ui.add(v * i * dt);
+                    c.i = c.i.add(i * dt);
+                    c.t = c.t.add(dt);
+                }
+            }
+        }
+        let mut reference: MeanUsefulVoltage<usize, usize> = MeanUsefulVoltage::new();
+        for (&train, zones) in &plain {
+            for (&zone, c) in zones {
+                let slot = reference.find_or_insert(&train, &zone);
+                reference.cells[slot].cell = *c;
+            }
+        }
+        assert!(m.per_train().len() > 10 && m.per_zone().len() == 5);
+        assert_eq!(m.per_train(), reference.per_train());
+        assert_eq!(m.per_zone(), reference.per_zone());
     }
 
     #[test]
