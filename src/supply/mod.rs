@@ -104,6 +104,35 @@ struct TrackChain {
     end_m: f64,
     /// Sorted by chainage; the first and last are the track ends.
     points: Vec<ChainPoint>,
+    /// The contact and rail branches between `points[i]` and `points[i + 1]` at
+    /// `2 i` and `2 i + 1`, as [`add_chain`] builds them when no train is between:
+    /// the same every step, so copied instead of recomputed.
+    fixed_branches: Vec<powerflow::Branch>,
+}
+
+impl TrackChain {
+    /// The contact and rail branches from (`px`, `pc`, `pr`) to (`x`, `low`, `rail`).
+    fn segment(
+        &self,
+        (px, pc, pr): (f64, usize, usize),
+        x: f64,
+        low: usize,
+        rail: usize,
+    ) -> [powerflow::Branch; 2] {
+        let len_m = (x - px).max(MIN_SEGMENT_M);
+        [
+            powerflow::Branch {
+                from: pc,
+                to: low,
+                resistance_ohm: self.contact_ohm_per_m * len_m,
+            },
+            powerflow::Branch {
+                from: pr,
+                to: rail,
+                resistance_ohm: self.rail_ohm_per_m * len_m,
+            },
+        ]
+    }
 }
 
 /// A train at one instant, as the supply sees it.
@@ -291,35 +320,51 @@ fn add_chain(
     net: &mut powerflow::Network,
 ) {
     // Merge fixed points and trains by chainage; a train at a fixed point's chainage
-    // comes after it.
-    let mut fixed = chain.points.iter().peekable();
-    let mut movers = on_track.iter().peekable();
+    // comes after it. Each point but the first is joined to the one before it.
+    let points = &chain.points;
     let mut prev: Option<(f64, usize, usize)> = None; // (chainage, contact, rail)
-    loop {
-        let take_fixed = match (fixed.peek(), movers.peek()) {
-            (None, None) => break,
-            (Some(_), None) => true,
-            (None, Some(_)) => false,
-            (Some(p), Some(&&k)) => {
-                p.chainage_m <= trains[k].chainage_m.clamp(chain.start_m, chain.end_m)
-            }
-        };
-        let (x, low, high, rail) = if take_fixed {
-            let p = fixed.next().expect("peeked");
-            (p.chainage_m, p.contact_low, p.contact_high, p.rail)
-        } else {
-            let k = *movers.next().expect("peeked");
-            let x = trains[k].chainage_m.clamp(chain.start_m, chain.end_m);
-            let c = base_nodes + 2 * k;
-            (x, c, c, c + 1)
-        };
-        if let Some((px, pc, pr)) = prev {
-            let len_m = (x - px).max(MIN_SEGMENT_M);
-            net.add_branch(pc, low, chain.contact_ohm_per_m * len_m);
-            net.add_branch(pr, rail, chain.rail_ohm_per_m * len_m);
+    let mut next_fixed = 0;
+    for &k in on_track {
+        let x = trains[k].chainage_m.clamp(chain.start_m, chain.end_m);
+        let first = next_fixed;
+        while next_fixed < points.len() && points[next_fixed].chainage_m <= x {
+            next_fixed += 1;
         }
-        prev = Some((x, high, rail));
+        fixed_run(chain, first..next_fixed, &mut prev, &mut net.branches);
+        let c = base_nodes + 2 * k;
+        if let Some(q) = prev {
+            net.branches.extend(chain.segment(q, x, c, c + 1));
+        }
+        prev = Some((x, c, c + 1));
     }
+    fixed_run(
+        chain,
+        next_fixed..points.len(),
+        &mut prev,
+        &mut net.branches,
+    );
+}
+
+/// Adds the segments up to and between the fixed points `run` of `chain` (no train
+/// between them), after `prev` (a train, or none): the one from `prev` is computed,
+/// those between two fixed points are the precomputed ones.
+fn fixed_run(
+    chain: &TrackChain,
+    run: std::ops::Range<usize>,
+    prev: &mut Option<(f64, usize, usize)>,
+    branches: &mut Vec<powerflow::Branch>,
+) {
+    if run.is_empty() {
+        return;
+    }
+    let last = run.end - 1;
+    let p = &chain.points[run.start];
+    if let Some(q) = *prev {
+        branches.extend(chain.segment(q, p.chainage_m, p.contact_low, p.rail));
+    }
+    branches.extend_from_slice(&chain.fixed_branches[2 * run.start..2 * last]);
+    let l = &chain.points[last];
+    *prev = Some((l.chainage_m, l.contact_high, l.rail));
 }
 
 /// Zones between consecutive feeding substations along each track (feeders on the
@@ -510,6 +555,7 @@ impl<'a> Builder<'a> {
                 start_m: t.start_m,
                 end_m: t.end_m,
                 points: vec![end(t.start_m, from), end(t.end_m, to)],
+                fixed_branches: Vec::new(),
             });
         }
         // Section insulators: open unless bridged and in service.
@@ -653,6 +699,19 @@ impl<'a> Builder<'a> {
             c.points.push(first);
             c.points.extend(inner);
             c.points.push(last);
+            let fixed: Vec<powerflow::Branch> = c
+                .points
+                .windows(2)
+                .flat_map(|w| {
+                    c.segment(
+                        (w[0].chainage_m, w[0].contact_high, w[0].rail),
+                        w[1].chainage_m,
+                        w[1].contact_low,
+                        w[1].rail,
+                    )
+                })
+                .collect();
+            c.fixed_branches = fixed;
         }
         let reference = self.node_ids[net.nodes[0].id.as_str()].1;
         self.pf.reference_node = reference;

@@ -356,7 +356,57 @@ fn reused_train_order_builds_the_same_network() {
         fresh.assemble(&trains, &mut want).unwrap();
         assert_eq!(step.net, want.net);
         assert_eq!(step.injections, want.injections);
+        assert_eq!(step.net.branches, merged_branches(&template, &trains));
     }
+}
+
+/// The branches of `sys` with `trains`, by the plain merge of fixed points and trains
+/// that computes every segment (what `add_chain` gives with its precomputed segments).
+fn merged_branches(sys: &SupplySystem, trains: &[TrainAt]) -> Vec<powerflow::Branch> {
+    let base_nodes = sys.base_node_count();
+    let mut net = sys.base().clone();
+    let mut order: Vec<usize> = (0..trains.len()).collect();
+    order.sort_by(|&a, &b| {
+        (trains[a].track, trains[a].chainage_m)
+            .partial_cmp(&(trains[b].track, trains[b].chainage_m))
+            .unwrap()
+    });
+    for (ti, chain) in sys.chains.iter().enumerate() {
+        let on_track: Vec<usize> = order
+            .iter()
+            .copied()
+            .filter(|&k| trains[k].track == ti)
+            .collect();
+        let mut fixed = chain.points.iter().peekable();
+        let mut movers = on_track.iter().peekable();
+        let mut prev: Option<(f64, usize, usize)> = None;
+        loop {
+            let take_fixed = match (fixed.peek(), movers.peek()) {
+                (None, None) => break,
+                (Some(_), None) => true,
+                (None, Some(_)) => false,
+                (Some(p), Some(&&k)) => {
+                    p.chainage_m <= trains[k].chainage_m.clamp(chain.start_m, chain.end_m)
+                }
+            };
+            let (x, low, high, rail) = if take_fixed {
+                let p = fixed.next().unwrap();
+                (p.chainage_m, p.contact_low, p.contact_high, p.rail)
+            } else {
+                let k = *movers.next().unwrap();
+                let x = trains[k].chainage_m.clamp(chain.start_m, chain.end_m);
+                let c = base_nodes + 2 * k;
+                (x, c, c, c + 1)
+            };
+            if let Some((px, pc, pr)) = prev {
+                let len_m = (x - px).max(MIN_SEGMENT_M);
+                net.add_branch(pc, low, chain.contact_ohm_per_m * len_m);
+                net.add_branch(pr, rail, chain.rail_ohm_per_m * len_m);
+            }
+            prev = Some((x, high, rail));
+        }
+    }
+    net.branches
 }
 
 #[test]
