@@ -310,3 +310,132 @@ fn feeding_zones_run_between_neighbouring_substations() {
     let sys = SupplySystem::new(&net, &["S2".into()]).unwrap();
     assert_eq!(sys.zone_names[sys.zone_of(0, 2000.0)], "S1..EU");
 }
+
+/// Reassembling from the previous step's train order (insertion sort, or the full sort
+/// when it gives up) builds the same network as a system that sorts from scratch, as
+/// trains creep along, coincide, jump, swap places in the list and come and go.
+#[test]
+fn reused_train_order_builds_the_same_network() {
+    let template = SupplySystem::new(&single_track(&two_diodes(), ""), &[]).unwrap();
+    let mut sys = template.clone();
+    let mut step = sys.workspace();
+    let mut state = 0x1234_5678_9ABC_DEF1u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let mut xs: Vec<f64> = (0..12).map(|k| 300.0 * k as f64).collect();
+    for _ in 0..500 {
+        let r = next();
+        match r % 10 {
+            0 => xs.push((r >> 8) as f64 % 4200.0 - 100.0),
+            1 if xs.len() > 1 => {
+                xs.remove((r >> 8) as usize % xs.len());
+            }
+            2 => {
+                let (a, b) = ((r >> 8) as usize % xs.len(), (r >> 16) as usize % xs.len());
+                xs.swap(a, b);
+            }
+            3 => {
+                let k = (r >> 8) as usize % xs.len();
+                xs[k] = 2000.0; // Coinciding trains, and a train at a feeding point.
+                xs[0] = 4000.0;
+            }
+            4 => xs.reverse(),
+            _ => {}
+        }
+        for x in &mut xs {
+            *x += (next() % 41) as f64 - 20.0;
+        }
+        let trains: Vec<TrainAt> = xs.iter().map(|&x| train(x, 1e6)).collect();
+        sys.assemble(&trains, &mut step).unwrap();
+        let mut fresh = template.clone();
+        let mut want = fresh.workspace();
+        fresh.assemble(&trains, &mut want).unwrap();
+        assert_eq!(step.net, want.net);
+        assert_eq!(step.injections, want.injections);
+        assert_eq!(step.net.branches, merged_branches(&template, &trains));
+    }
+}
+
+/// The branches of `sys` with `trains`, by the plain merge of fixed points and trains
+/// that computes every segment (what `add_chain` gives with its precomputed segments).
+fn merged_branches(sys: &SupplySystem, trains: &[TrainAt]) -> Vec<powerflow::Branch> {
+    let base_nodes = sys.base_node_count();
+    let mut net = sys.base().clone();
+    let mut order: Vec<usize> = (0..trains.len()).collect();
+    order.sort_by(|&a, &b| {
+        (trains[a].track, trains[a].chainage_m)
+            .partial_cmp(&(trains[b].track, trains[b].chainage_m))
+            .unwrap()
+    });
+    for (ti, chain) in sys.chains.iter().enumerate() {
+        let on_track: Vec<usize> = order
+            .iter()
+            .copied()
+            .filter(|&k| trains[k].track == ti)
+            .collect();
+        let mut fixed = chain.points.iter().peekable();
+        let mut movers = on_track.iter().peekable();
+        let mut prev: Option<(f64, usize, usize)> = None;
+        loop {
+            let take_fixed = match (fixed.peek(), movers.peek()) {
+                (None, None) => break,
+                (Some(_), None) => true,
+                (None, Some(_)) => false,
+                (Some(p), Some(&&k)) => {
+                    p.chainage_m <= trains[k].chainage_m.clamp(chain.start_m, chain.end_m)
+                }
+            };
+            let (x, low, high, rail) = if take_fixed {
+                let p = fixed.next().unwrap();
+                (p.chainage_m, p.contact_low, p.contact_high, p.rail)
+            } else {
+                let k = *movers.next().unwrap();
+                let x = trains[k].chainage_m.clamp(chain.start_m, chain.end_m);
+                let c = base_nodes + 2 * k;
+                (x, c, c, c + 1)
+            };
+            if let Some((px, pc, pr)) = prev {
+                let len_m = (x - px).max(MIN_SEGMENT_M);
+                net.add_branch(pc, low, chain.contact_ohm_per_m * len_m);
+                net.add_branch(pr, rail, chain.rail_ohm_per_m * len_m);
+            }
+            prev = Some((x, high, rail));
+        }
+    }
+    net.branches
+}
+
+#[test]
+fn insertion_sort_matches_the_standard_sort_or_gives_up() {
+    let mut state = 0xDEAD_BEEF_0BAD_F00Du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for n in [0, 1, 2, 5, 30] {
+        for _ in 0..50 {
+            let keys: Vec<u64> = (0..n).map(|_| next() % 7).collect();
+            let cmp = |a: &usize, b: &usize| keys[*a].cmp(&keys[*b]).then(a.cmp(b));
+            let mut want: Vec<usize> = (0..n).collect();
+            want.sort_by(cmp);
+            let mut v: Vec<usize> = (0..n).rev().collect();
+            if insertion_sort(&mut v, n * n, cmp) {
+                assert_eq!(v, want);
+            } else {
+                panic!("n * n shifts are always enough");
+            }
+            let mut v: Vec<usize> = (0..n).rev().collect();
+            if !insertion_sort(&mut v, 2, cmp) {
+                // Gave up: still a permutation, which the full sort then finishes.
+                v.sort_by(cmp);
+            }
+            assert_eq!(v, want);
+        }
+    }
+}
