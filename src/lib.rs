@@ -17,3 +17,6 @@ pub mod sim;
 pub mod study;
 pub mod supply;
 pub mod traffic;
+
+#[cfg(test)]
+mod test_rng;

@@ -203,6 +203,7 @@ impl<T: Ord + Clone> VoltageEnvelope<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_rng::Rng;
 
     #[test]
     fn bins_by_track_and_chainage() {
@@ -246,18 +247,12 @@ mod tests {
     /// span in both directions.
     #[test]
     fn dense_bins_match_a_plain_map() {
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
         let mut e: VoltageEnvelope<u32> = VoltageEnvelope::new(100.0).unwrap();
         let mut plain: BTreeMap<(u32, i64), (f64, f64, u64)> = BTreeMap::new();
         let mut pos = [0.0f64; 3];
         for _ in 0..20_000 {
-            let r = next();
+            let r = rng.next();
             let track = (r % 3) as u32;
             let x = &mut pos[track as usize];
             *x += match (r >> 8) % 100 {

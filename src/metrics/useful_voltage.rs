@@ -238,6 +238,7 @@ impl<T: Ord + Clone, Z: Ord + Clone> MeanUsefulVoltage<T, Z> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_rng::Rng;
 
     /// Two trains in zone "Z", dt = 1 s.
     /// Train A: (1400 V, 1000 A), (1300 V, 2000 A) -> int UI = 4.0e6 J, int I = 3000 A s,
@@ -287,18 +288,12 @@ mod tests {
     /// (trains entering, leaving, changing zone), with coasting samples in between.
     #[test]
     fn predicted_cells_match_a_plain_map() {
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = Rng(0x2545_F491_4F6C_DD1D);
         let mut m: MeanUsefulVoltage<usize, usize> = MeanUsefulVoltage::new();
         let mut plain: BTreeMap<usize, BTreeMap<usize, Cell>> = BTreeMap::new();
         let mut on_line: Vec<(usize, usize)> = (0..8).map(|t| (t, t % 3)).collect();
         for _ in 0..3000 {
-            let r = next();
+            let r = rng.next();
             match r % 20 {
                 0 => on_line.push(((r >> 8) as usize % 40, 0)),
                 1 if on_line.len() > 1 => {
@@ -311,7 +306,7 @@ mod tests {
                 _ => {}
             }
             for &(train, zone) in &on_line {
-                let r = next();
+                let r = rng.next();
                 let v = 1200.0 + (r % 600) as f64 * 0.37;
                 let i = ((r >> 16) % 4000) as f64 * 1.3 - 800.0;
                 let dt = 0.5 + ((r >> 40) % 3) as f64 * 0.25;

@@ -1485,7 +1485,7 @@ impl Front {
 mod tests {
     use super::*;
     use crate::powerflow::linear::DenseLu;
-    use crate::powerflow::tests::Rng;
+    use crate::test_rng::Rng;
     use proptest::prelude::*;
 
     /// Dense matrix (unknowns = nodes without the reference) of the stamps.

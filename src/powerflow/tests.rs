@@ -2,6 +2,7 @@
 //! hand-derived operating points, plus property tests on random meshed networks.
 
 use super::*;
+use crate::test_rng::Rng;
 use proptest::prelude::*;
 
 const E: f64 = 1650.0;
@@ -585,28 +586,6 @@ fn input_errors() {
         solve(&net2, &ok, &SolverParameters::default(), None),
         Err(PowerFlowError::InvalidParameter { .. })
     ));
-}
-
-/// Tiny deterministic generator for the property tests (xorshift64*); also used by the
-/// structured solver's tests.
-pub(super) struct Rng(pub(super) u64);
-
-impl Rng {
-    pub(super) fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    pub(super) fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub(super) fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.unit()
-    }
-    pub(super) fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
 }
 
 /// Random meshed network: node 0 = reference, rail nodes 1..=nr (a tree to the

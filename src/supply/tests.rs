@@ -1,6 +1,7 @@
 use super::*;
 use crate::input::parse_str;
 use crate::powerflow::{PowerFlowSolution, PowerFlowSolver, SolverParameters};
+use crate::test_rng::Rng;
 
 /// A 4 km single track with a substation at each end; `extra` is spliced into the
 /// `electrical` object, `subs` replaces the substations.
@@ -319,16 +320,10 @@ fn reused_train_order_builds_the_same_network() {
     let template = SupplySystem::new(&single_track(&two_diodes(), ""), &[]).unwrap();
     let mut sys = template.clone();
     let mut step = sys.workspace();
-    let mut state = 0x1234_5678_9ABC_DEF1u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut rng = Rng(0x1234_5678_9ABC_DEF1);
     let mut xs: Vec<f64> = (0..12).map(|k| 300.0 * k as f64).collect();
     for _ in 0..500 {
-        let r = next();
+        let r = rng.next();
         match r % 10 {
             0 => xs.push((r >> 8) as f64 % 4200.0 - 100.0),
             1 if xs.len() > 1 => {
@@ -347,7 +342,7 @@ fn reused_train_order_builds_the_same_network() {
             _ => {}
         }
         for x in &mut xs {
-            *x += (next() % 41) as f64 - 20.0;
+            *x += (rng.next() % 41) as f64 - 20.0;
         }
         let trains: Vec<TrainAt> = xs.iter().map(|&x| train(x, 1e6)).collect();
         sys.assemble(&trains, &mut step).unwrap();
@@ -411,16 +406,10 @@ fn merged_branches(sys: &SupplySystem, trains: &[TrainAt]) -> Vec<powerflow::Bra
 
 #[test]
 fn insertion_sort_matches_the_standard_sort_or_gives_up() {
-    let mut state = 0xDEAD_BEEF_0BAD_F00Du64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut rng = Rng(0xDEAD_BEEF_0BAD_F00D);
     for n in [0, 1, 2, 5, 30] {
         for _ in 0..50 {
-            let keys: Vec<u64> = (0..n).map(|_| next() % 7).collect();
+            let keys: Vec<u64> = (0..n).map(|_| rng.next() % 7).collect();
             let cmp = |a: &usize, b: &usize| keys[*a].cmp(&keys[*b]).then(a.cmp(b));
             let mut want: Vec<usize> = (0..n).collect();
             want.sort_by(cmp);
