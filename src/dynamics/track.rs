@@ -146,13 +146,8 @@ impl TrackLookup {
     /// Lowest limit anywhere under a train of `length_m` whose front is at `front_m`: a
     /// train may speed up only once its rear has left a restriction.
     pub fn speed_limit_under_train_ms(&self, front_m: f64, length_m: f64) -> f64 {
-        let sl = &self.speed_limit;
-        let last = sl.index(front_m);
-        let first = sl.index(front_m - length_m);
-        sl.values[first..=last]
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
+        self.speed_limit_under_train_with_ranges(front_m, length_m)
+            .0
     }
 
     /// [`TrackLookup::speed_limit_under_train_ms`], and the intervals `[lo, hi)` of front

@@ -330,10 +330,8 @@ impl TrainModel {
             });
         }
         if p < 0.0 {
-            let us = l.regen_curtail_start_v;
-            // `has_regen_curtailment` (a finite start voltage).
-            if us.abs() < f64::INFINITY {
-                let ue = l.regen_curtail_end_v;
+            if l.has_regen_curtailment() {
+                let (us, ue) = (l.regen_curtail_start_v, l.regen_curtail_end_v);
                 if u >= ue {
                     return Some(Point {
                         i: 0.0,

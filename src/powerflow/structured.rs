@@ -710,11 +710,7 @@ impl StructuredLu {
         reset(bstart, mi + 2, 0);
         let efirst = &mut self.efirst;
         efirst.clear();
-        efirst.extend(elems.iter().map(|&[_, a, b]| {
-            let fa = if valid(a) { pos[a as usize] } else { u32::MAX };
-            let fb = if valid(b) { pos[b as usize] } else { u32::MAX };
-            fa.min(fb)
-        }));
+        efirst.extend(elems.iter().map(|e| first(&e[1..])));
         for &i in efirst.iter() {
             if i != u32::MAX {
                 bstart[i as usize + 2] += 1;
