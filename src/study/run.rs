@@ -9,10 +9,11 @@ use crate::sim::ElectricalSupply;
 use crate::study::electrical::{ElectricalSummary, summarise_supply};
 use crate::supply::{SupplyError, SupplySystem};
 use crate::traffic::graph::{LoadedStudy, NetworkGraph, RouteError};
+use crate::traffic::legs::LegPlanCache;
 use crate::traffic::sim::PowerSupply;
 use crate::traffic::sim::{
     InjectedDelay, Separation, TrafficError, TrafficResult, TrafficSettings,
-    simulate_traffic_with_progress,
+    simulate_traffic_with_cache,
 };
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -137,6 +138,16 @@ pub fn run_loaded_study(
     study: LoadedStudy,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<StudyRun, StudyError> {
+    run_loaded_study_with_cache(study, progress, None)
+}
+
+/// [`run_loaded_study`] sharing leg plans through `leg_plans` (see
+/// [`simulate_traffic_with_cache`]).
+pub fn run_loaded_study_with_cache(
+    study: LoadedStudy,
+    progress: &mut dyn FnMut(u64, u64),
+    leg_plans: Option<&LegPlanCache>,
+) -> Result<StudyRun, StudyError> {
     let clock = std::time::Instant::now();
     let graph = NetworkGraph::new(&study.network)?;
     let load_s = clock.elapsed().as_secs_f64();
@@ -167,13 +178,14 @@ pub fn run_loaded_study(
         }
         _ => None,
     };
-    let result = simulate_traffic_with_progress(
+    let result = simulate_traffic_with_cache(
         &graph,
         &study.timetable,
         &stock,
         &settings,
         supply.as_mut().map(|s| s as &mut dyn PowerSupply),
         progress,
+        leg_plans,
     )?;
     let traffic_s = clock.elapsed().as_secs_f64() - load_s;
     let mut summary = summarise(&study.study, &settings, &result);

@@ -2,4 +2,5 @@
 //! (later) the multi-train simulation.
 
 pub mod graph;
+pub mod legs;
 pub mod sim;

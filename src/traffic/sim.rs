@@ -21,6 +21,7 @@ use crate::dynamics::{
 };
 use crate::model::{Timetable, TrainSets};
 use crate::traffic::graph::{NetworkGraph, RouteError, RouteProfile};
+use crate::traffic::legs::{LegPlan, LegPlanCache};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -250,12 +251,6 @@ struct PatternPlan {
     legs: Vec<LegPlan>,
 }
 
-struct LegPlan {
-    coast_from_m: Option<f64>,
-    /// Scheduled running time (s): the timetable's, else the flat-out time.
-    scheduled_s: f64,
-}
-
 enum Phase<'a> {
     NotStarted,
     /// At stop `stop` (index into the route's stops), may leave at `ready_s`.
@@ -338,8 +333,23 @@ pub fn simulate_traffic_with_progress(
     timetable: &Timetable,
     stock: &[(String, TrainParams)],
     settings: &TrafficSettings,
+    supply: Option<&mut dyn PowerSupply>,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<TrafficResult, TrafficError> {
+    simulate_traffic_with_cache(graph, timetable, stock, settings, supply, progress, None)
+}
+
+/// [`simulate_traffic_with_progress`] taking the leg plans from `leg_plans` when they
+/// are there (and keeping those it computes): runs sharing a cache, e.g. the scenarios
+/// of a sweep, plan each distinct pattern once. The result is the same with or without.
+pub fn simulate_traffic_with_cache(
+    graph: &NetworkGraph,
+    timetable: &Timetable,
+    stock: &[(String, TrainParams)],
+    settings: &TrafficSettings,
     mut supply: Option<&mut dyn PowerSupply>,
     progress: &mut dyn FnMut(u64, u64),
+    leg_plans: Option<&LegPlanCache>,
 ) -> Result<TrafficResult, TrafficError> {
     if !(settings.step_s > 0.0 && settings.end_s >= settings.start_s) {
         return Err(TrafficError::Settings(format!(
@@ -347,7 +357,7 @@ pub fn simulate_traffic_with_progress(
             settings.step_s, settings.start_s, settings.end_s
         )));
     }
-    let plans = prepare_patterns(graph, timetable, stock, settings)?;
+    let plans = prepare_patterns(graph, timetable, stock, settings, leg_plans)?;
     let services = timetable.services();
     let mut trains: Vec<TrainRun> = services
         .iter()
@@ -683,6 +693,7 @@ fn prepare_patterns(
     timetable: &Timetable,
     stock: &[(String, TrainParams)],
     settings: &TrafficSettings,
+    leg_plans: Option<&LegPlanCache>,
 ) -> Result<Vec<PatternPlan>, TrafficError> {
     timetable
         .patterns
@@ -703,12 +714,9 @@ fn prepare_patterns(
                 })?;
             let lookup = TrackLookup::new(&route.profile);
             let params = &stock[stock_index].1;
-            // The legs are independent runs (each a bisection over whole runs for its
-            // coasting point): planned in parallel, collected in order, so the plan and
-            // the first error reported do not depend on the threads.
             let windows: Vec<_> = route.stops.windows(2).collect();
-            let legs = windows
-                .par_iter()
+            let specs: Vec<RunSpec> = windows
+                .iter()
                 .map(|w| {
                     let mut spec = RunSpec::new(w[0].route_m, w[1].route_m);
                     spec.dt_s = settings.step_s.min(1.0);
@@ -716,22 +724,38 @@ fn prepare_patterns(
                     if let Some(t) = w[1].run_time_s {
                         spec.coast = CoastPolicy::MeetRunningTime(t);
                     }
-                    let run = simulate_run(params, &lookup, &spec).map_err(|source| {
-                        TrafficError::Run {
-                            pattern: pattern.id.clone(),
-                            from: w[0].station.clone(),
-                            to: w[1].station.clone(),
-                            source,
-                        }
-                    })?;
-                    Ok(LegPlan {
-                        coast_from_m: run.coast_from_m,
-                        scheduled_s: w[1].run_time_s.unwrap_or(run.running_time_s),
-                    })
+                    spec
                 })
-                .collect::<Vec<Result<LegPlan, TrafficError>>>()
-                .into_iter()
-                .collect::<Result<Vec<LegPlan>, TrafficError>>()?;
+                .collect();
+            // The legs are independent runs (each a bisection over whole runs for its
+            // coasting point): planned in parallel, collected in order, so the plan and
+            // the first error reported do not depend on the threads.
+            let plan_legs = || {
+                windows
+                    .par_iter()
+                    .zip(&specs)
+                    .map(|(w, spec)| {
+                        let run = simulate_run(params, &lookup, spec).map_err(|source| {
+                            TrafficError::Run {
+                                pattern: pattern.id.clone(),
+                                from: w[0].station.clone(),
+                                to: w[1].station.clone(),
+                                source,
+                            }
+                        })?;
+                        Ok(LegPlan {
+                            coast_from_m: run.coast_from_m,
+                            scheduled_s: w[1].run_time_s.unwrap_or(run.running_time_s),
+                        })
+                    })
+                    .collect::<Vec<Result<LegPlan, TrafficError>>>()
+                    .into_iter()
+                    .collect::<Result<Vec<LegPlan>, TrafficError>>()
+            };
+            let legs = match leg_plans {
+                Some(cache) => cache.legs(params, &lookup, &specs, plan_legs)?,
+                None => plan_legs()?,
+            };
             Ok(PatternPlan {
                 id: pattern.id.clone(),
                 route,

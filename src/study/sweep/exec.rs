@@ -10,7 +10,8 @@ use super::SweepError;
 use super::parts::{PartWriter, ScenarioSet, Shard, list_parts, part_path, scan_part};
 use super::plan::{Manifest, SweepPlan};
 use super::row::{SUBSTATION_FIGURES, SYSTEM_FIGURES, columns, encode, figures, key};
-use crate::study::run::{StudyError, run_loaded_study};
+use crate::study::run::{StudyError, run_loaded_study_with_cache};
+use crate::traffic::legs::LegPlanCache;
 
 /// How to run a sweep.
 #[derive(Debug, Clone)]
@@ -70,10 +71,17 @@ pub fn read_manifest(dir: &Path) -> Result<Option<Manifest>, SweepError> {
     }
 }
 
-/// The row of scenario `s` (run now).
-pub fn scenario_row(plan: &SweepPlan, manifest: &Manifest, scenario: u64) -> (Vec<u8>, bool) {
+/// The row of scenario `s` (run now), with the leg plans shared through `leg_plans`.
+pub fn scenario_row(
+    plan: &SweepPlan,
+    manifest: &Manifest,
+    scenario: u64,
+    leg_plans: &LegPlanCache,
+) -> (Vec<u8>, bool) {
     let study = plan.scenario_study(scenario);
-    let outcome = catch_unwind(AssertUnwindSafe(|| run_loaded_study(study, &mut |_, _| {})));
+    let outcome = catch_unwind(AssertUnwindSafe(|| {
+        run_loaded_study_with_cache(study, &mut |_, _| {}, Some(leg_plans))
+    }));
     let error = match &outcome {
         Ok(Ok(_)) => None,
         Ok(Err(e)) => Some(study_error(e)),
@@ -181,6 +189,8 @@ pub fn run_sweep(
     // scheduling: no worker idles while scenarios are left, whatever their cost, and an
     // interrupted run leaves roughly a prefix of the shard done).
     let next = AtomicU64::new(0);
+    // Scenarios mostly differ in departures and delays, not in their leg plans.
+    let leg_plans = LegPlanCache::new();
     let work = || {
         loop {
             if stop.load(Ordering::SeqCst) || halt.load(Ordering::SeqCst) {
@@ -194,7 +204,7 @@ pub fn run_sweep(
             if done.contains(s) {
                 continue;
             }
-            let (row, bad) = scenario_row(plan, &manifest, s);
+            let (row, bad) = scenario_row(plan, &manifest, s, &leg_plans);
             if let Err(e) = writer.append(&row) {
                 halt.store(true, Ordering::SeqCst);
                 write_error
