@@ -24,6 +24,7 @@ use crate::traffic::graph::{NetworkGraph, RouteError, RouteProfile};
 use crate::traffic::legs::{LegPlan, LegPlanCache};
 use rayon::prelude::*;
 use serde::Serialize;
+use std::collections::HashMap;
 
 /// How trains are kept apart.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -796,7 +797,9 @@ fn scheduled_stops(plan: &PatternPlan, departure_s: f64) -> Vec<StopTimes> {
     out
 }
 
-/// Extra dwell (s) per service and stop.
+/// Extra dwell (s) per service and stop. Services are found by id through a map: a
+/// sweep scenario draws delays for most of the day's services, and a search of the
+/// service list per delay cost 9 % of a 10-min scenario's instructions.
 fn injected_dwell(
     services: &[crate::model::Service],
     plans: &[PatternPlan],
@@ -806,10 +809,13 @@ fn injected_dwell(
         .iter()
         .map(|s| vec![0.0; plans[s.pattern].route.stops.len()])
         .collect();
+    let mut by_id: HashMap<&str, usize> = HashMap::with_capacity(services.len());
+    for (k, s) in services.iter().enumerate() {
+        by_id.entry(s.id.as_str()).or_insert(k);
+    }
     for d in delays {
-        let k = services
-            .iter()
-            .position(|s| s.id == d.service)
+        let k = *by_id
+            .get(d.service.as_str())
             .ok_or_else(|| TrafficError::UnknownDelayService(d.service.clone()))?;
         let stops = &plans[services[k].pattern].route.stops;
         let i = stops
@@ -1017,14 +1023,17 @@ mod tests {
         LoadedStudy::load(&path).unwrap()
     }
 
-    fn run(study: &LoadedStudy, settings: &TrafficSettings) -> TrafficResult {
-        let graph = NetworkGraph::new(&study.network).unwrap();
-        let stock: Vec<(String, TrainParams)> = study
+    fn stock_of(study: &LoadedStudy) -> Vec<(String, TrainParams)> {
+        study
             .rolling_stock
             .iter()
             .map(|(id, s)| (id.clone(), TrainParams::from_stock(s)))
-            .collect();
-        simulate_traffic(&graph, &study.timetable, &stock, settings).unwrap()
+            .collect()
+    }
+
+    fn run(study: &LoadedStudy, settings: &TrafficSettings) -> TrafficResult {
+        let graph = NetworkGraph::new(&study.network).unwrap();
+        simulate_traffic(&graph, &study.timetable, &stock_of(study), settings).unwrap()
     }
 
     /// The morning peak, 2.5 min headway, at 1 s steps, sampled every step.
@@ -1146,6 +1155,46 @@ mod tests {
             }
         }
         pairs
+    }
+
+    /// Injected delays add up per service and stop; an unknown service or station is an
+    /// error naming it.
+    #[test]
+    fn injected_dwell_adds_up_per_service_and_stop() {
+        let study = metro_study();
+        let graph = NetworkGraph::new(&study.network).unwrap();
+        let stock = stock_of(&study);
+        let settings = peak(vec![], Separation::default());
+        let plans = prepare_patterns(&graph, &study.timetable, &stock, &settings, None).unwrap();
+        let services = study.timetable.services();
+        let delay = |service: &str, station: &str, extra_dwell_s| InjectedDelay {
+            service: service.into(),
+            station: station.into(),
+            extra_dwell_s,
+        };
+        let delays = [
+            delay("UP-28", "UNI", 30.0),
+            delay("UP-28", "UNI", 12.5),
+            delay("UP-3", "UNI", 7.0),
+        ];
+        let extra = injected_dwell(&services, &plans, &delays).unwrap();
+        let at = |service: &str, station: &str| {
+            let k = services.iter().position(|s| s.id == service).unwrap();
+            let stops = &plans[services[k].pattern].route.stops;
+            extra[k][stops.iter().position(|s| s.station == station).unwrap()]
+        };
+        assert_eq!(at("UP-28", "UNI"), 42.5);
+        assert_eq!(at("UP-3", "UNI"), 7.0);
+        let total: f64 = extra.iter().flatten().sum();
+        assert_eq!(total, 49.5);
+        let unknown = injected_dwell(&services, &plans, &[delay("UP-0", "UNI", 1.0)]);
+        assert!(matches!(unknown, Err(TrafficError::UnknownDelayService(s)) if s == "UP-0"));
+        let nowhere = injected_dwell(&services, &plans, &[delay("UP-3", "XYZ", 1.0)]);
+        assert!(matches!(
+            nowhere,
+            Err(TrafficError::UnknownDelayStation { service, station })
+                if service == "UP-3" && station == "XYZ"
+        ));
     }
 
     #[test]
