@@ -246,3 +246,58 @@ pub fn run_sweep(
         interrupted: resumed + ran < in_shard,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::run::{StudyRun, run_loaded_study};
+
+    /// Scenarios sharing one leg-plan cache, in order, give exactly the summaries of
+    /// uncached runs of their studies, also where the sweep changes the rolling stock
+    /// (a crush-loaded variant: other plans, which a key missing the train would mix up).
+    #[test]
+    fn shared_leg_plans_change_no_result() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let dir = tempfile::tempdir().unwrap();
+        let base = root.join("rolling_stock/krri_emu_8car_1500v.json");
+        let mut heavy: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&base).unwrap()).unwrap();
+        for car in heavy["cars"].as_array_mut().unwrap() {
+            car["passenger_load_t"] = serde_json::json!(20.8);
+        }
+        std::fs::write(dir.path().join("heavy.json"), heavy.to_string()).unwrap();
+        let sweep = serde_json::json!({
+            "name": "shared leg plans",
+            "study": root.join("studies/metro_day.json"),
+            "start": "07:00",
+            "end": "07:05",
+            "seed": 3,
+            "repetitions": 2,
+            "headway": {"values_s": [150, 200]},
+            "disturbances": [{"label": "jitter",
+                "departure_jitter_s": {"exponential": {"mean_s": 20}}}],
+            "rolling_stock": [
+                {"label": "as built", "files": {"emu8": base}},
+                {"label": "crush", "files": {"emu8": "heavy.json"}}
+            ]
+        });
+        let path = dir.path().join("sweep.json");
+        std::fs::write(&path, sweep.to_string()).unwrap();
+        let plan = SweepPlan::load(&path).unwrap();
+        assert_eq!(plan.scenarios(), 8);
+        let cache = LegPlanCache::new();
+        let summary = |run: StudyRun| serde_json::to_string(&run.summary).unwrap();
+        let mut by_stock = Vec::new();
+        for s in 0..plan.scenarios() {
+            let cached =
+                run_loaded_study_with_cache(plan.scenario_study(s), &mut |_, _| {}, Some(&cache));
+            let fresh = run_loaded_study(plan.scenario_study(s), &mut |_, _| {});
+            let (cached, fresh) = (summary(cached.unwrap()), summary(fresh.unwrap()));
+            assert_eq!(cached, fresh, "scenario {s}");
+            by_stock.push(cached);
+        }
+        // Scenario 4 is scenario 0 with the crush-loaded stock (the stock varies slowest).
+        assert_ne!(by_stock[0], by_stock[4]);
+        assert!(cache.len() >= 2);
+    }
+}

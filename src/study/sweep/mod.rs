@@ -14,7 +14,8 @@
 //! - [`run_sweep`] runs the scenarios of one shard (`s % N == I`) on a rayon pool,
 //!   appending one row per finished scenario to `parts/part-IIII-of-NNNN.csv` (memory does
 //!   not grow with the number of scenarios), skipping scenarios already in a part (resume),
-//!   and stopping cleanly when asked.
+//!   and stopping cleanly when asked. Its scenarios share their leg plans
+//!   ([`crate::traffic::legs::LegPlanCache`]): each distinct plan is computed once.
 //! - [`merge_parts`] puts the rows of all parts in scenario order into `scenarios.csv` and
 //!   aggregates each point ([`aggregate`]): `points.csv`, `summary.json`,
 //!   `contingency.csv` (outage cases against the base case) and the plots ([`report`]).
