@@ -272,6 +272,7 @@ mod tests {
             "start": "07:00",
             "end": "07:05",
             "seed": 3,
+            "common_random_numbers": true,
             "repetitions": 2,
             "headway": {"values_s": [150, 200]},
             "disturbances": [{"label": "jitter",
@@ -296,7 +297,8 @@ mod tests {
             assert_eq!(cached, fresh, "scenario {s}");
             by_stock.push(cached);
         }
-        // Scenario 4 is scenario 0 with the crush-loaded stock (the stock varies slowest).
+        // Scenario 4 is scenario 0 with the crush-loaded stock (the stock varies slowest;
+        // common random numbers: the same delays).
         assert_ne!(by_stock[0], by_stock[4]);
         assert!(cache.len() >= 2);
     }
