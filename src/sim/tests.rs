@@ -19,11 +19,7 @@ fn peak_run(
     outages: &[&str],
 ) -> (TrafficResult, ElectricalSupply) {
     let graph = NetworkGraph::new(network).unwrap();
-    let stock: Vec<(String, TrainParams)> = study
-        .rolling_stock
-        .iter()
-        .map(|(id, s)| (id.clone(), TrainParams::from_stock(s)))
-        .collect();
+    let stock = study.train_params();
     let mut settings = traffic_settings(&study.study);
     settings.start_s = 7.5 * 3600.0;
     settings.end_s = 8.0 * 3600.0;

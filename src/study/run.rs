@@ -1,7 +1,6 @@
 //! `railflow run STUDY`: a timetable over a network with all its trains, and the
 //! punctuality, conflict and train-graph outputs.
 
-use crate::dynamics::TrainParams;
 use crate::input::InputError;
 use crate::model::{SeparationRule, Study};
 use crate::report::{self, Chart, ReportError, Series};
@@ -151,11 +150,7 @@ pub fn run_loaded_study_with_cache(
     let clock = std::time::Instant::now();
     let graph = NetworkGraph::new(&study.network)?;
     let load_s = clock.elapsed().as_secs_f64();
-    let stock: Vec<(String, TrainParams)> = study
-        .rolling_stock
-        .iter()
-        .map(|(id, s)| (id.clone(), TrainParams::from_stock(s)))
-        .collect();
+    let stock = study.train_params();
     let settings = traffic_settings(&study.study);
     let mut supply = match (&study.network.electrical, study.study.power_flow) {
         (Some(_), true) => {

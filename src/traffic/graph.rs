@@ -809,6 +809,15 @@ pub struct LoadedStudy {
 }
 
 impl LoadedStudy {
+    /// The motion parameters of the study's rolling stock, by id (what the traffic
+    /// simulation takes).
+    pub fn train_params(&self) -> Vec<(String, crate::dynamics::TrainParams)> {
+        self.rolling_stock
+            .iter()
+            .map(|(id, s)| (id.clone(), crate::dynamics::TrainParams::from_stock(s)))
+            .collect()
+    }
+
     /// Loads the study at `path` and the files it names, validating each and checking
     /// them against each other: the timetable against the network, its rolling stock ids
     /// against the study, the stock's voltage against the network's.

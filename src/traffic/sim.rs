@@ -1023,17 +1023,9 @@ mod tests {
         LoadedStudy::load(&path).unwrap()
     }
 
-    fn stock_of(study: &LoadedStudy) -> Vec<(String, TrainParams)> {
-        study
-            .rolling_stock
-            .iter()
-            .map(|(id, s)| (id.clone(), TrainParams::from_stock(s)))
-            .collect()
-    }
-
     fn run(study: &LoadedStudy, settings: &TrafficSettings) -> TrafficResult {
         let graph = NetworkGraph::new(&study.network).unwrap();
-        simulate_traffic(&graph, &study.timetable, &stock_of(study), settings).unwrap()
+        simulate_traffic(&graph, &study.timetable, &study.train_params(), settings).unwrap()
     }
 
     /// The morning peak, 2.5 min headway, at 1 s steps, sampled every step.
@@ -1163,7 +1155,7 @@ mod tests {
     fn injected_dwell_adds_up_per_service_and_stop() {
         let study = metro_study();
         let graph = NetworkGraph::new(&study.network).unwrap();
-        let stock = stock_of(&study);
+        let stock = study.train_params();
         let settings = peak(vec![], Separation::default());
         let plans = prepare_patterns(&graph, &study.timetable, &stock, &settings, None).unwrap();
         let services = study.timetable.services();
