@@ -18,17 +18,26 @@
 //!   junction) by a 2x2-block sweep whose state stays in registers, which leaves a 4x4
 //!   Schur complement on the ladder's four end junctions; any other group of interior
 //!   nodes node by node, breadth first. The far junctions join the queue;
-//! - node-by-node pivots (junctions, irregular groups) work on a small dense *front*
-//!   of at most [`CAP`] slots with the fill tracked exactly by bitmasks, so a pivot
-//!   touches only its fill neighbours. Along a line the front holds the junctions of
-//!   the two substations at either end of a section, whatever the train positions, so
-//!   a factorisation costs O(nodes). A wider front makes the analysis fail and the
-//!   caller falls back to the general pivoted LU.
+//! - node-by-node pivots (junctions, irregular groups) of a symmetric matrix (no
+//!   converter couplings: the usual case) run on its *envelope* in that order: row k of
+//!   the upper factor holds columns k up to the furthest column any row up to k
+//!   reaches, as one contiguous slice (a variable-band LDL^T; fill never leaves the
+//!   envelope, so it follows from the stamps without a symbolic factorisation). The
+//!   breadth-first order along a line makes the envelope exactly the fill (each pivot's
+//!   neighbours are the next few steps: on the reference line 139 junctions, 5 on
+//!   average), so the kernel does the same arithmetic as a sparse elimination without
+//!   its indirection; the ladders are eliminated first and add their Schur complements
+//!   to it. A non-symmetric matrix works on a small dense *front* of at most [`CAP`]
+//!   slots with the fill tracked exactly by bitmasks, so a pivot touches only its fill
+//!   neighbours. Along a line either holds the junctions of the two substations at
+//!   either end of a section, whatever the train positions, so a factorisation costs
+//!   O(nodes). An envelope row or a front wider than [`CAP`] makes the analysis fail
+//!   and the caller falls back to the general pivoted LU.
 //!
 //! The analysis is redone only when the element terminals change (trains passing each
-//! other or a substation) and costs a few linear passes. The numeric phase assembles
-//! each element when its first terminal is eliminated and performs the forward
-//! substitution on the fly; the lower factor is stored only so that
+//! other or a substation) and costs a few linear passes. The numeric phase performs
+//! the forward substitution on the fly (on the front it assembles each element when
+//! its first terminal is eliminated); the lower factor is stored only so that
 //! [`StructuredLu::solve_factored`] can solve further right-hand sides.
 //!
 //! Pivoting: the Jacobian is structurally symmetric but may be numerically
@@ -243,6 +252,28 @@ pub(crate) struct StructuredLu {
     inv_piv: Vec<f64>,
     pair_factors: Vec<PairFactor>,
     pair_rhs: Vec<PairRhs>,
+    // --- envelope: the scalar steps of a symmetric matrix in variable-band form ---
+    /// The envelope was built for the current analysis (symmetric pattern, every
+    /// junction-level entry inside it).
+    env_ok: bool,
+    /// Row k (scalar step k) is `env[env_row[k]..env_row[k + 1]]`: columns k up to the
+    /// last one any step up to k reaches (so that a pivot's Schur update of each later
+    /// row of its neighbourhood is one contiguous slice), the diagonal first. The entry
+    /// after the last row absorbs the reference's stamps (written, never read).
+    env_row: Vec<u32>,
+    /// Scalar step of each node ([`NONE`] for ladder nodes and the reference).
+    env_pos: Vec<u32>,
+    /// Junction-level stamps: conductance index, offsets of (a, a), (b, b), (a, b).
+    env_asm: Vec<[u32; 4]>,
+    /// Offsets of each ladder's Schur complement (see [`EnvLadder`]).
+    env_lad: Vec<EnvLadder>,
+    /// Numeric envelope: the upper factor after a factorisation (pivot row over its
+    /// neighbours, the diagonal without the leakage).
+    env: Vec<f64>,
+    /// Lower factor (the pivot row scaled by the inverse pivot), laid out like `env`.
+    env_l: Vec<f64>,
+    /// Right-hand side of the scalar steps, in step order.
+    env_b: Vec<f64>,
     /// The factors hold a successful factorisation of the current analysis.
     factored: bool,
     /// Statistics: analyses performed (not cached).
@@ -267,6 +298,20 @@ macro_rules! analysis {
             ladder_slots: &$lu.ladder_slots,
             pairs: &$lu.pairs,
             reference: $lu.key.reference,
+        }
+    };
+}
+
+/// The envelope of a [`StructuredLu`], borrowed field by field.
+macro_rules! envelope {
+    ($lu:expr) => {
+        Envelope {
+            row: &$lu.env_row,
+            asm: &$lu.env_asm,
+            lad: &$lu.env_lad,
+            env: &mut $lu.env,
+            lower: &mut $lu.env_l,
+            b: &mut $lu.env_b,
         }
     };
 }
@@ -319,7 +364,19 @@ impl StructuredLu {
         std::mem::swap(&mut self.rkey, &mut rkey);
         self.rkey_scratch = rkey;
         if !reuse {
-            self.junction_level_ok = Some(self.junction_level(topo).is_ok());
+            if topo.coupling.is_empty() {
+                // Symmetric: the scalar steps run on the envelope, no front to simulate.
+                self.junction_order(topo);
+                self.clear_front();
+                self.env_ok = self.build_envelope(topo).is_some();
+                self.junction_level_ok = Some(self.env_ok);
+            } else {
+                self.env_ok = false;
+                self.env_row.clear();
+                self.env_asm.clear();
+                self.env_lad.clear();
+                self.junction_level_ok = Some(self.junction_level(topo).is_ok());
+            }
         }
         if self.junction_level_ok != Some(true) {
             return Err(NeedPivoting::TooWide);
@@ -331,6 +388,12 @@ impl StructuredLu {
         self.pair_factors
             .resize(self.pairs.len(), PairFactor::default());
         self.pair_rhs.resize(self.pairs.len(), PairRhs::default());
+        if self.env_ok {
+            let len = self.env_row[self.var.len()] as usize + 1;
+            reset(&mut self.env, len, 0.0);
+            reset(&mut self.env_l, len, 0.0);
+            reset(&mut self.env_b, self.var.len(), 0.0);
+        }
         // The front is all zeros between factorisations (each pivot clears its row and
         // column, a failed factorisation clears everything).
         self.front.resize(STRIDE, [0.0; STRIDE]);
@@ -491,22 +554,48 @@ impl StructuredLu {
         false
     }
 
-    /// Elimination order and front simulation of the junction level: the junctions,
-    /// the interior nodes outside ladders and the ladders as items (their end
-    /// junctions as a clique), from `rkey`.
-    fn junction_level(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
-        let n = topo.node_count;
-        let r = topo.reference;
-        let valid = |x: u32| x as usize != r;
-        // Elements of the junction level (from the key): (g index, a, b).
+    /// Empties the front-path analysis (unused on the envelope).
+    fn clear_front(&mut self) {
+        self.piv.clear();
+        self.nbr_off.clear();
+        self.nbr_slot.clear();
+        self.nbr_var.clear();
+        self.asm_off.clear();
+        self.asm.clear();
+        self.cpl_off.clear();
+        self.cpl.clear();
+        self.ladder_slots.clear();
+    }
+
+    /// The junction-level elements (g index, a, b) of `rkey` into `elems`.
+    fn elems_from_key(&mut self) {
         let sep = self.rkey_sep;
-        let mut elems = std::mem::take(&mut self.elems);
-        elems.clear();
-        elems.extend(
+        self.elems.clear();
+        self.elems.extend(
             self.rkey[2..sep]
                 .chunks_exact(3)
                 .map(|c| [c[0], c[1], c[2]]),
         );
+    }
+
+    /// Elimination order and front simulation of the junction level.
+    fn junction_level(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
+        self.junction_order(topo);
+        let elems = std::mem::take(&mut self.elems);
+        let result = self.front_simulation(topo, &elems);
+        self.elems = elems;
+        result
+    }
+
+    /// Elimination order of the junction level: the junctions, the interior nodes
+    /// outside ladders and the ladders as items (their end junctions as a clique), from
+    /// `rkey` (whose elements it puts in `elems`).
+    fn junction_order(&mut self, topo: &Topology) {
+        let n = topo.node_count;
+        let r = topo.reference;
+        let valid = |x: u32| x as usize != r;
+        self.elems_from_key();
+        let elems = std::mem::take(&mut self.elems);
         // Adjacency (CSR, duplicates allowed) of the junction level, and the ladders at
         // each node.
         reset(&mut self.ptr, n + 1, 0);
@@ -633,9 +722,123 @@ impl StructuredLu {
                 self.group_from(s);
             }
         }
-        let result = self.front_simulation(topo, &elems);
         self.elems = elems;
-        result
+    }
+
+    /// Lays the scalar steps of the analysed order out as an envelope (see `env_row`)
+    /// and maps the junction-level stamps and the ladders' Schur complements into it.
+    /// The envelope of the matrix is that of its factor (fill stays inside it), so it
+    /// follows from the stamps: row k ends at the last column that a stamp of any row
+    /// up to k reaches. `None` when a row is wider than [`CAP`] (the general LU is
+    /// then the better solver) or a node of the junction level has no step.
+    fn build_envelope(&mut self, topo: &Topology) -> Option<()> {
+        let (n, r) = (topo.node_count, topo.reference);
+        let steps = self.var.len();
+        reset(&mut self.env_pos, n, NONE);
+        for (k, &v) in self.var.iter().enumerate() {
+            self.env_pos[v as usize] = k as u32;
+        }
+        let pos = &self.env_pos;
+        // Last column of each row of the matrix, in `env_row[1..]` for now.
+        let last = &mut self.env_row;
+        last.clear();
+        last.push(0);
+        last.extend(0..steps as u32);
+        let mut join = |a: u32, b: u32| -> Option<()> {
+            if a as usize == r || b as usize == r || a == b {
+                return Some(());
+            }
+            let (pa, pb) = (pos[a as usize], pos[b as usize]);
+            if pa == NONE || pb == NONE {
+                return None;
+            }
+            let (i, j) = (pa.min(pb), pa.max(pb));
+            let l = &mut last[i as usize + 1];
+            *l = (*l).max(j);
+            Some(())
+        };
+        for &[_, a, b] in &self.elems {
+            join(a, b)?;
+        }
+        for l in &self.ladders {
+            for (a, b) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
+                join(l.ends[a], l.ends[b])?;
+            }
+        }
+        // Running maximum, then row offsets.
+        let mut reach = 0u32;
+        let mut at = 0u32;
+        for k in 0..steps {
+            reach = reach.max(last[k + 1]);
+            let width = reach - k as u32;
+            if width as usize > CAP {
+                return None;
+            }
+            at += width + 1;
+            last[k + 1] = at;
+        }
+        self.envelope_stamps(topo)
+    }
+
+    /// Offsets in the envelope of the junction-level stamps and of the ladders' Schur
+    /// complements; `None` when one falls outside.
+    fn envelope_stamps(&mut self, topo: &Topology) -> Option<()> {
+        let r = topo.reference;
+        let steps = self.var.len();
+        let trash = self.env_row[steps];
+        let (row, pos) = (&self.env_row, &self.env_pos);
+        // Step of a node; `Some(None)` for the reference, `None` when it has none.
+        let step = |x: u32| -> Option<Option<usize>> {
+            if x as usize == r {
+                Some(None)
+            } else {
+                let p = pos[x as usize];
+                (p != NONE).then_some(Some(p as usize))
+            }
+        };
+        let diag = |p: Option<usize>| p.map_or(trash, |p| row[p]);
+        let entry = |a: Option<usize>, b: Option<usize>| -> Option<u32> {
+            match (a, b) {
+                (Some(a), Some(b)) => {
+                    let (i, j) = (a.min(b), a.max(b));
+                    let at = row[i] + (j - i) as u32;
+                    (at < row[i + 1]).then_some(at)
+                }
+                _ => Some(trash),
+            }
+        };
+        self.env_asm.clear();
+        for &[e, a, b] in &self.elems {
+            if a == b {
+                continue;
+            }
+            let (pa, pb) = (step(a)?, step(b)?);
+            if pa.is_none() && pb.is_none() {
+                continue;
+            }
+            self.env_asm.push([e, diag(pa), diag(pb), entry(pa, pb)?]);
+        }
+        self.env_lad.clear();
+        for l in &self.ladders {
+            let mut ends = [None; 4];
+            for (p, &x) in ends.iter_mut().zip(&l.ends) {
+                *p = step(x)?;
+            }
+            let mut el = EnvLadder {
+                diag: ends.map(diag),
+                off: [trash; 6],
+                mul: [1.0; 6],
+            };
+            for (i, &(a, b)) in LADDER_PAIRS.iter().enumerate() {
+                if ends[a].is_some() && ends[a] == ends[b] {
+                    (el.off[i], el.mul[i]) = (diag(ends[a]), 2.0);
+                } else {
+                    el.off[i] = entry(ends[a], ends[b])?;
+                }
+            }
+            self.env_lad.push(el);
+        }
+        Some(())
     }
 
     /// Appends ladder `l` as an item (once); its end junctions join the queue.
@@ -864,7 +1067,12 @@ impl StructuredLu {
     /// Off-diagonal entries of the stored upper factor (a ladder pair stores two 2x2
     /// blocks: to its successor and to its first junctions).
     pub fn fill_entries(&self) -> usize {
-        self.nbr_slot.len() + 8 * self.pairs.len()
+        let scalar = if self.env_ok {
+            self.env_row[self.var.len()] as usize - self.var.len()
+        } else {
+            self.nbr_slot.len()
+        };
+        scalar + 8 * self.pairs.len()
     }
 
     /// Unknowns eliminated in ladder sweeps.
@@ -875,12 +1083,17 @@ impl StructuredLu {
     /// Largest number of fill neighbours of one pivot (5 in a ladder: the partner, the
     /// next pair and the two first junctions).
     pub fn max_fill_degree(&self) -> usize {
-        let scalar = self
-            .nbr_off
-            .windows(2)
-            .map(|w| (w[1] - w[0]) as usize)
-            .max()
-            .unwrap_or(0);
+        let widths = |off: &[u32], diag: u32| {
+            off.windows(2)
+                .map(|w| (w[1] - w[0] - diag) as usize)
+                .max()
+                .unwrap_or(0)
+        };
+        let scalar = if self.env_ok {
+            widths(&self.env_row, 1)
+        } else {
+            widths(&self.nbr_off, 0)
+        };
         if self.pairs.is_empty() {
             scalar
         } else {
@@ -916,11 +1129,12 @@ impl StructuredLu {
             pr: &mut self.pair_rhs,
         };
         // Without converter couplings the matrix is symmetric (every other element stamps
-        // symmetrically): the front then holds its upper triangle only.
-        let r = if an.cpl.is_empty() {
-            factor_solve::<true>(&an, g, leak, &mut self.front, fa, b)
+        // symmetrically) and its scalar steps run on the envelope; otherwise on the front.
+        let r = if self.env_ok {
+            let ev = envelope!(self);
+            factor_solve_env(&an, ev, g, leak, fa, b)
         } else {
-            factor_solve::<false>(&an, g, leak, &mut self.front, fa, b)
+            factor_solve(&an, g, leak, &mut self.front, fa, b)
         };
         if r.is_err() {
             self.front.fill([0.0; STRIDE]);
@@ -939,6 +1153,18 @@ impl StructuredLu {
             return Err(NeedPivoting::NotFactored);
         }
         let an = analysis!(self);
+        if self.env_ok {
+            let ev = envelope!(self);
+            solve_factored_env(
+                &an,
+                ev,
+                &self.inv_piv,
+                &self.pair_rhs,
+                &mut self.pair_factors,
+                b,
+            );
+            return Ok(());
+        }
         for &item in an.items {
             if item & LADDER != 0 {
                 let l = &an.ladders[(item & !LADDER) as usize];
@@ -993,9 +1219,9 @@ struct Factors<'a> {
 
 /// Numeric factorisation with forward substitution, then backward substitution (free
 /// functions over slices, so that the compiler knows the front does not alias the
-/// analysis). `SYM`: the matrix is symmetric and the front holds only its upper
-/// triangle (entry of slots x, y at `[min][max]`), which halves the Schur updates.
-fn factor_solve<const SYM: bool>(
+/// analysis). The front path: matrices with converter couplings (numerically
+/// non-symmetric); symmetric ones run on the envelope ([`factor_solve_env`]).
+fn factor_solve(
     an: &Analysis,
     g: &[f64],
     leak: f64,
@@ -1008,21 +1234,11 @@ fn factor_solve<const SYM: bool>(
         if item & LADDER != 0 {
             let li = (item & !LADDER) as usize;
             let l = &an.ladders[li];
-            ladder_forward::<SYM>(
-                l,
-                an.ladder_slots[li],
-                an.pairs,
-                an.reference,
-                g,
-                leak,
-                f,
-                fa.pf,
-                fa.pr,
-                b,
-            )?;
+            let schur = ladder_forward(l, an.pairs, an.reference, g, leak, fa.pf, fa.pr, b)?;
+            scatter_front(&schur, an.ladder_slots[li], f);
         } else {
             let k = item as usize;
-            assemble::<SYM>(an, k, g, f);
+            assemble(an, k, g, f);
             let (n0, n1) = (an.nbr_off[k] as usize, an.nbr_off[k + 1] as usize);
             let step = Step {
                 p: sl(an.piv[k]),
@@ -1032,22 +1248,274 @@ fn factor_solve<const SYM: bool>(
             };
             let (lo, up) = (&mut fa.lower[n0..n1], &mut fa.upper[n0..n1]);
             fa.inv_piv[k] = match n1 - n0 {
-                1 => eliminate::<1, SYM>(&step, leak, f, lo, up, b),
-                2 => eliminate::<2, SYM>(&step, leak, f, lo, up, b),
-                3 => eliminate::<3, SYM>(&step, leak, f, lo, up, b),
-                4 => eliminate::<4, SYM>(&step, leak, f, lo, up, b),
-                5 => eliminate::<5, SYM>(&step, leak, f, lo, up, b),
-                6 => eliminate::<6, SYM>(&step, leak, f, lo, up, b),
-                7 => eliminate::<7, SYM>(&step, leak, f, lo, up, b),
-                8 => eliminate::<8, SYM>(&step, leak, f, lo, up, b),
-                9 => eliminate::<9, SYM>(&step, leak, f, lo, up, b),
-                10 => eliminate::<10, SYM>(&step, leak, f, lo, up, b),
-                _ => eliminate_any::<SYM>(&step, leak, f, lo, up, b),
+                1 => eliminate::<1>(&step, leak, f, lo, up, b),
+                2 => eliminate::<2>(&step, leak, f, lo, up, b),
+                3 => eliminate::<3>(&step, leak, f, lo, up, b),
+                4 => eliminate::<4>(&step, leak, f, lo, up, b),
+                5 => eliminate::<5>(&step, leak, f, lo, up, b),
+                6 => eliminate::<6>(&step, leak, f, lo, up, b),
+                7 => eliminate::<7>(&step, leak, f, lo, up, b),
+                8 => eliminate::<8>(&step, leak, f, lo, up, b),
+                9 => eliminate::<9>(&step, leak, f, lo, up, b),
+                10 => eliminate::<10>(&step, leak, f, lo, up, b),
+                _ => eliminate_any(&step, leak, f, lo, up, b),
             }?;
         }
     }
     backward(an, fa.upper, fa.inv_piv, fa.pf, b);
     Ok(())
+}
+
+/// The envelope of a [`StructuredLu`], borrowed field by field.
+struct Envelope<'a> {
+    row: &'a [u32],
+    asm: &'a [[u32; 4]],
+    lad: &'a [EnvLadder],
+    env: &'a mut [f64],
+    lower: &'a mut [f64],
+    b: &'a mut [f64],
+}
+
+/// [`factor_solve`] of a symmetric matrix on the envelope: the ladders first (each
+/// leaves its Schur complement on its end junctions), then the junction-level stamps,
+/// then the scalar steps in the analysed order as a variable-band LDL^T (right-looking:
+/// a pivot updates the rows of its neighbours, each one contiguous slice), with the
+/// forward substitution on the way; then both backward substitutions.
+fn factor_solve_env(
+    an: &Analysis,
+    ev: Envelope,
+    g: &[f64],
+    leak: f64,
+    fa: Factors,
+    b: &mut [f64],
+) -> Result<(), NeedPivoting> {
+    let Envelope {
+        row,
+        asm,
+        lad,
+        env,
+        lower,
+        b: eb,
+    } = ev;
+    env.fill(0.0);
+    for (l, el) in an.ladders.iter().zip(lad) {
+        let s = ladder_forward(l, an.pairs, an.reference, g, leak, fa.pf, fa.pr, b)?;
+        for ((&at, &m), &v) in el.off.iter().zip(&el.mul).zip(&s.off) {
+            env[at as usize] += m * v;
+        }
+        for (&at, &v) in el.diag.iter().zip(&s.diag) {
+            env[at as usize] += v;
+        }
+    }
+    for &[e, oa, ob, oab] in asm {
+        let gv = g[e as usize];
+        env[oa as usize] += gv;
+        env[ob as usize] += gv;
+        env[oab as usize] -= gv;
+    }
+    let steps = an.var.len();
+    for (y, &v) in eb.iter_mut().zip(an.var) {
+        *y = b[v as usize];
+    }
+    for k in 0..steps {
+        let st = EnvStep {
+            k,
+            r0: row[k] as usize,
+            r1: row[k + 1] as usize,
+        };
+        fa.inv_piv[k] = match st.r1 - st.r0 - 1 {
+            0 => env_eliminate::<0>(&st, row, leak, env, lower, eb),
+            1 => env_eliminate::<1>(&st, row, leak, env, lower, eb),
+            2 => env_eliminate::<2>(&st, row, leak, env, lower, eb),
+            3 => env_eliminate::<3>(&st, row, leak, env, lower, eb),
+            4 => env_eliminate::<4>(&st, row, leak, env, lower, eb),
+            5 => env_eliminate::<5>(&st, row, leak, env, lower, eb),
+            6 => env_eliminate::<6>(&st, row, leak, env, lower, eb),
+            7 => env_eliminate::<7>(&st, row, leak, env, lower, eb),
+            8 => env_eliminate::<8>(&st, row, leak, env, lower, eb),
+            9 => env_eliminate::<9>(&st, row, leak, env, lower, eb),
+            10 => env_eliminate::<10>(&st, row, leak, env, lower, eb),
+            _ => env_eliminate_any(&st, (row, leak), (env, lower), eb),
+        }?;
+    }
+    env_backward_all(an, row, env, fa.inv_piv, eb, fa.pf, b);
+    Ok(())
+}
+
+/// The backward substitutions after an envelope forward pass: the scalar steps (`eb`,
+/// in step order), scattered into `b`, then every ladder from its solved ends.
+fn env_backward_all(
+    an: &Analysis,
+    row: &[u32],
+    env: &[f64],
+    inv_piv: &[f64],
+    eb: &mut [f64],
+    pf: &[PairFactor],
+    b: &mut [f64],
+) {
+    env_backward(row, env, inv_piv, eb);
+    for (&y, &v) in eb.iter().zip(an.var) {
+        b[v as usize] = y;
+    }
+    for l in an.ladders {
+        ladder_backward(l, an.pairs, pf, b);
+    }
+}
+
+/// Scalar step `k` of the envelope, its row `env[r0..r1]`.
+struct EnvStep {
+    k: usize,
+    r0: usize,
+    r1: usize,
+}
+
+/// Eliminates envelope step `st` with exactly `W` neighbours (unrolled): the pivot
+/// test, the multipliers (stored in `lower`), the forward substitution of `b` and the
+/// rank-one update of the `W` following rows (row `k + 1 + j` takes columns
+/// `k + 1 + j ..= k + W`, the start of its slice). Returns the inverse pivot.
+#[inline(always)]
+fn env_eliminate<const W: usize>(
+    st: &EnvStep,
+    row: &[u32],
+    leak: f64,
+    env: &mut [f64],
+    lower: &mut [f64],
+    b: &mut [f64],
+) -> Result<f64, NeedPivoting> {
+    let &EnvStep { k, r0, r1 } = st;
+    let (head, tail) = env.split_at_mut(r1);
+    let piv = head[r0] + leak;
+    let u: &[f64; W] = head[r0 + 1..r1].try_into().unwrap();
+    let usum = u.iter().fold(0.0, |s, x| s + x.abs());
+    let inv = pivot_inverse(piv, usum, usum)?;
+    let l: [f64; W] = std::array::from_fn(|j| u[j] * inv);
+    let lo: &mut [f64; W] = (&mut lower[r0 + 1..r1]).try_into().unwrap();
+    *lo = l;
+    let (y, rest) = b[k..].split_first_mut().unwrap();
+    let bs: &mut [f64; W] = (&mut rest[..W]).try_into().unwrap();
+    for j in 0..W {
+        bs[j] -= l[j] * *y;
+    }
+    let at: &[u32; W] = row[k + 1..k + 1 + W].try_into().unwrap();
+    for j in 0..W {
+        let d = &mut tail[at[j] as usize - r1..][..W - j];
+        for c in 0..W - j {
+            d[c] -= l[j] * u[j + c];
+        }
+    }
+    Ok(inv)
+}
+
+/// [`env_eliminate`] for any number of neighbours (`lu`: the envelope and the lower
+/// factor).
+fn env_eliminate_any(
+    st: &EnvStep,
+    (row, leak): (&[u32], f64),
+    lu: (&mut [f64], &mut [f64]),
+    b: &mut [f64],
+) -> Result<f64, NeedPivoting> {
+    let (head, tail) = lu.0.split_at_mut(st.r1);
+    let u = &head[st.r0 + 1..];
+    let usum = u.iter().fold(0.0, |s, x| s + x.abs());
+    let inv = pivot_inverse(head[st.r0] + leak, usum, usum)?;
+    let l = &mut lu.1[st.r0 + 1..st.r1];
+    l.iter_mut().zip(u).for_each(|(l, u)| *l = u * inv);
+    let (y, rest) = b[st.k..].split_first_mut().unwrap();
+    rest.iter_mut().zip(&*l).for_each(|(x, l)| *x -= l * *y);
+    for (j, (&at, &lj)) in row[st.k + 1..].iter().zip(&*l).enumerate() {
+        let d = &mut tail[at as usize - st.r1..];
+        d.iter_mut().zip(&u[j..]).for_each(|(d, u)| *d -= lj * u);
+    }
+    Ok(inv)
+}
+
+/// `s - sum v[i] x[i]` (in order) for exactly `W` terms.
+#[inline(always)]
+fn env_dot_sub<const W: usize>(mut s: f64, v: &[f64], x: &[f64]) -> f64 {
+    let (v, x): (&[f64; W], &[f64; W]) = (v.try_into().unwrap(), x[..W].try_into().unwrap());
+    for i in 0..W {
+        s -= v[i] * x[i];
+    }
+    s
+}
+
+/// Backward substitution of the scalar steps on the envelope (`b` in step order).
+fn env_backward(row: &[u32], env: &[f64], inv_piv: &[f64], b: &mut [f64]) {
+    for k in (0..inv_piv.len()).rev() {
+        let (r0, r1) = (row[k] as usize, row[k + 1] as usize);
+        let u = &env[r0 + 1..r1];
+        let (s, x) = b[k..].split_first_mut().unwrap();
+        let x = &*x;
+        let s = match u.len() {
+            0 => *s,
+            1 => env_dot_sub::<1>(*s, u, x),
+            2 => env_dot_sub::<2>(*s, u, x),
+            3 => env_dot_sub::<3>(*s, u, x),
+            4 => env_dot_sub::<4>(*s, u, x),
+            5 => env_dot_sub::<5>(*s, u, x),
+            6 => env_dot_sub::<6>(*s, u, x),
+            7 => env_dot_sub::<7>(*s, u, x),
+            8 => env_dot_sub::<8>(*s, u, x),
+            _ => u.iter().zip(x).fold(*s, |s, (u, x)| s - u * x),
+        };
+        b[k] = s * inv_piv[k];
+    }
+}
+
+/// `x[i] -= l[i] y` for exactly `W` terms.
+#[inline(always)]
+fn env_axpy<const W: usize>(y: f64, l: &[f64], x: &mut [f64]) {
+    let (l, x): (&[f64; W], &mut [f64; W]) =
+        (l.try_into().unwrap(), (&mut x[..W]).try_into().unwrap());
+    for i in 0..W {
+        x[i] -= l[i] * y;
+    }
+}
+
+/// [`StructuredLu::solve_factored`] on the envelope.
+fn solve_factored_env(
+    an: &Analysis,
+    ev: Envelope,
+    inv_piv: &[f64],
+    pr: &[PairRhs],
+    pf: &mut [PairFactor],
+    b: &mut [f64],
+) {
+    let Envelope {
+        row,
+        env,
+        lower,
+        b: eb,
+        ..
+    } = ev;
+    for l in an.ladders {
+        ladder_rhs_forward(l, an.pairs, an.reference, pr, pf, b);
+    }
+    for (y, &v) in eb.iter_mut().zip(an.var) {
+        *y = b[v as usize];
+    }
+    for k in 0..inv_piv.len() {
+        let (r0, r1) = (row[k] as usize, row[k + 1] as usize);
+        let l = &lower[r0 + 1..r1];
+        let (&mut y, x) = eb[k..].split_first_mut().unwrap();
+        match l.len() {
+            0 => {}
+            1 => env_axpy::<1>(y, l, x),
+            2 => env_axpy::<2>(y, l, x),
+            3 => env_axpy::<3>(y, l, x),
+            4 => env_axpy::<4>(y, l, x),
+            5 => env_axpy::<5>(y, l, x),
+            6 => env_axpy::<6>(y, l, x),
+            7 => env_axpy::<7>(y, l, x),
+            8 => env_axpy::<8>(y, l, x),
+            _ => {
+                for (x, l) in x.iter_mut().zip(l) {
+                    *x -= l * y;
+                }
+            }
+        }
+    }
+    env_backward_all(an, row, env, inv_piv, eb, pf, b);
 }
 
 /// Backward substitution of the whole system, in reverse elimination order.
@@ -1088,21 +1556,17 @@ fn dot_sub<const D: usize>(mut s: f64, u: &[f64], x: &[u32], b: &[f64]) -> f64 {
     s
 }
 
-/// Assembles the elements of scalar step `k` into the front (the upper triangle when
-/// `SYM`; an element's two terminals never share a slot).
+/// Assembles the elements of scalar step `k` into the front (an element's two
+/// terminals never share a slot).
 #[inline(always)]
-fn assemble<const SYM: bool>(an: &Analysis, k: usize, g: &[f64], f: &mut Front64) {
+fn assemble(an: &Analysis, k: usize, g: &[f64], f: &mut Front64) {
     for a in &an.asm[an.asm_off[k] as usize..an.asm_off[k + 1] as usize] {
         let gv = g[a.g as usize];
         let (sa, sb) = (sl(a.sa), sl(a.sb));
         f[sa][sa] += gv;
         f[sb][sb] += gv;
-        if SYM {
-            f[sa.min(sb)][sa.max(sb)] -= gv;
-        } else {
-            f[sa][sb] -= gv;
-            f[sb][sa] -= gv;
-        }
+        f[sa][sb] -= gv;
+        f[sb][sa] -= gv;
     }
     for c in &an.cpl[an.cpl_off[k] as usize..an.cpl_off[k + 1] as usize] {
         let gv = g[c.g as usize];
@@ -1125,10 +1589,9 @@ struct Step<'a> {
 /// Eliminates the pivot of `st` with exactly `D` fill neighbours (unrolled): takes its
 /// row (`up`) and column scaled by the inverse pivot (`lo`) out of the front, applies
 /// the forward substitution to `b` and the rank-one Schur update to the front. Returns
-/// the inverse pivot. `SYM`: the column is the row; the neighbour slots ascend, so the
-/// update of the upper triangle is `f[s_j][s_i]` for `i >= j`.
+/// the inverse pivot.
 #[inline(always)]
-fn eliminate<const D: usize, const SYM: bool>(
+fn eliminate<const D: usize>(
     st: &Step,
     leak: f64,
     f: &mut Front64,
@@ -1145,24 +1608,13 @@ fn eliminate<const D: usize, const SYM: bool>(
     f[p][p] = 0.0;
     let (mut l, mut u) = ([0.0f64; D], [0.0f64; D]);
     let (mut lsum, mut usum) = (0.0f64, 0.0f64);
-    if SYM {
-        for i in 0..D {
-            let e = &mut f[s[i].min(p)][s[i].max(p)];
-            u[i] = *e;
-            *e = 0.0;
-            usum += u[i].abs();
-        }
-        l = u;
-        lsum = usum;
-    } else {
-        for i in 0..D {
-            l[i] = f[s[i]][p];
-            u[i] = f[p][s[i]];
-            f[s[i]][p] = 0.0;
-            f[p][s[i]] = 0.0;
-            lsum += l[i].abs();
-            usum += u[i].abs();
-        }
+    for i in 0..D {
+        l[i] = f[s[i]][p];
+        u[i] = f[p][s[i]];
+        f[s[i]][p] = 0.0;
+        f[p][s[i]] = 0.0;
+        lsum += l[i].abs();
+        usum += u[i].abs();
     }
     let inv = pivot_inverse(piv, lsum, usum)?;
     let y = b[st.piv_var];
@@ -1174,7 +1626,7 @@ fn eliminate<const D: usize, const SYM: bool>(
     *lo = l;
     for j in 0..D {
         let row = &mut f[s[j]];
-        for i in if SYM { j } else { 0 }..D {
+        for i in 0..D {
             row[s[i]] -= l[j] * u[i];
         }
     }
@@ -1182,7 +1634,7 @@ fn eliminate<const D: usize, const SYM: bool>(
 }
 
 /// [`eliminate`] for any number of fill neighbours.
-fn eliminate_any<const SYM: bool>(
+fn eliminate_any(
     st: &Step,
     leak: f64,
     f: &mut Front64,
@@ -1196,16 +1648,10 @@ fn eliminate_any<const SYM: bool>(
     let (mut lsum, mut usum) = (0.0f64, 0.0f64);
     for ((&s, lc), ur) in st.slots.iter().zip(lo.iter_mut()).zip(up.iter_mut()) {
         let s = sl(s);
-        if SYM {
-            let e = &mut f[s.min(p)][s.max(p)];
-            (*lc, *ur) = (*e, *e);
-            *e = 0.0;
-        } else {
-            *lc = f[s][p];
-            *ur = f[p][s];
-            f[s][p] = 0.0;
-            f[p][s] = 0.0;
-        }
+        *lc = f[s][p];
+        *ur = f[p][s];
+        f[s][p] = 0.0;
+        f[p][s] = 0.0;
         lsum += lc.abs();
         usum += ur.abs();
     }
@@ -1215,10 +1661,9 @@ fn eliminate_any<const SYM: bool>(
         *l *= inv;
         b[x as usize] -= *l * y;
     }
-    for (j, (&sj, &l)) in st.slots.iter().zip(lo.iter()).enumerate() {
+    for (&sj, &l) in st.slots.iter().zip(lo.iter()) {
         let row = &mut f[sl(sj)];
-        let from = if SYM { j } else { 0 };
-        for (&si, &u) in st.slots[from..].iter().zip(&up[from..]) {
+        for (&si, &u) in st.slots.iter().zip(up.iter()) {
             row[sl(si)] -= l * u;
         }
     }
@@ -1243,19 +1688,17 @@ fn pivot_inverse(piv: f64, lsum: f64, usum: f64) -> Result<f64, NeedPivoting> {
 /// Pair k: `z_k = v_k - W_k z_A + H_k z_{k+1}`, with `W = M^-1 S`, `H = M^-1 G` (G the
 /// diagonal of the conductors to the next pair) and `v = M^-1 b`.
 #[allow(clippy::too_many_arguments)]
-#[inline]
-fn ladder_forward<const SYM: bool>(
+#[inline(always)]
+fn ladder_forward(
     l: &Ladder,
-    slots: [u8; 4],
     pairs: &[Pair],
     reference: usize,
     g: &[f64],
     leak: f64,
-    f: &mut Front64,
     pf: &mut [PairFactor],
     pr: &mut [PairRhs],
     b: &mut [f64],
-) -> Result<(), NeedPivoting> {
+) -> Result<LadderSchur, NeedPivoting> {
     let p0 = l.p0 as usize;
     let n = l.n as usize;
     let pairs = &pairs[p0..p0 + n];
@@ -1323,33 +1766,6 @@ fn ladder_forward<const SYM: bool>(
     if !(ok && q11.is_finite() && q22.is_finite() && s11.is_finite() && s22.is_finite()) {
         return Err(NeedPivoting::SmallPivot);
     }
-    // Scatter: A block, A-B coupling (A rows: S^T of the last pair over G, i.e. the
-    // transpose of the B rows), B block (own conductor stamps minus the fill).
-    let [sa_c, sa_r, sb_c, sb_r] = slots.map(sl);
-    // Eliminating the last pair leaves (P - G H) z_B + G W z_A = b_B + G v on the B rows
-    // (P: the closing conductors' own stamps), and the transpose coupling on the A rows.
-    // Each off-diagonal value goes to (x, y) and (y, x): both land on the diagonal when
-    // two ends share a slot.
-    let mut pair = |x: usize, y: usize, v: f64| {
-        if !SYM {
-            f[x][y] += v;
-            f[y][x] += v;
-        } else if x == y {
-            f[x][x] += 2.0 * v;
-        } else {
-            f[x.min(y)][x.max(y)] += v;
-        }
-    };
-    pair(sa_c, sa_r, q12);
-    pair(sb_c, sa_c, s11);
-    pair(sb_c, sa_r, s12);
-    pair(sb_r, sa_c, s21);
-    pair(sb_r, sa_r, s22);
-    pair(sb_c, sb_r, -f12);
-    f[sa_c][sa_c] += q11;
-    f[sa_r][sa_r] += q22;
-    f[sb_c][sb_c] += gc - f11;
-    f[sb_r][sb_r] += gr - f22;
     let mut add = |x: u32, v: f64| {
         if x as usize != reference {
             b[x as usize] += v;
@@ -1359,7 +1775,51 @@ fn ladder_forward<const SYM: bool>(
     add(l.ends[1], qa2);
     add(l.ends[2], bi1);
     add(l.ends[3], bi2);
-    Ok(())
+    // Eliminating the last pair leaves (P - G H) z_B + G W z_A = b_B + G v on the B rows
+    // (P: the closing conductors' own stamps), and the transpose coupling on the A rows.
+    Ok(LadderSchur {
+        diag: [q11, q22, gc - f11, gr - f22],
+        off: [q12, s11, s12, s21, s22, -f12],
+    })
+}
+
+/// The Schur complement a ladder leaves on its end junctions (A contact, A rail,
+/// B contact, B rail): `diag` on the four diagonals, `off[i]` on the symmetric pair of
+/// entries [`LADDER_PAIRS`]`[i]` (A block, A-B coupling: S^T of the last pair over G,
+/// B block: the closing conductors' own stamps minus the fill).
+#[derive(Debug, Clone, Copy)]
+struct LadderSchur {
+    diag: [f64; 4],
+    off: [f64; 6],
+}
+
+/// The end pairs (indices into `Ladder::ends`) of [`LadderSchur::off`].
+const LADDER_PAIRS: [(usize, usize); 6] = [(0, 1), (2, 0), (2, 1), (3, 0), (3, 1), (2, 3)];
+
+/// Where a ladder's Schur complement goes in the envelope: offsets of the four end
+/// diagonals and of the six pairs of [`LadderSchur::off`], each pair with its
+/// multiplier (2 when both ends are one node: both entries land on its diagonal).
+#[derive(Debug, Clone, Copy)]
+struct EnvLadder {
+    diag: [u32; 4],
+    off: [u32; 6],
+    mul: [f64; 6],
+}
+
+/// Adds a ladder's Schur complement to the front at the slots of its ends. Each
+/// off-diagonal value goes to (x, y) and (y, x) (both on the diagonal when two ends
+/// share a slot).
+#[inline]
+fn scatter_front(s: &LadderSchur, slots: [u8; 4], f: &mut Front64) {
+    let sl4 = slots.map(sl);
+    for (&(a, b), &v) in LADDER_PAIRS.iter().zip(&s.off) {
+        let (x, y) = (sl4[a], sl4[b]);
+        f[x][y] += v;
+        f[y][x] += v;
+    }
+    for (&x, &v) in sl4.iter().zip(&s.diag) {
+        f[x][x] += v;
+    }
 }
 
 /// Forward substitution of a ladder with its stored factors (the right-hand-side part
@@ -1795,6 +2255,44 @@ mod tests {
         assert!(ok >= 360, "{ok} of 400 solved without pivoting");
     }
 
+    /// Envelope rows wider than the unrolled kernels (a hub with many spokes, each
+    /// spoke also tied to the next) solve like the dense LU; wider than [`CAP`], the
+    /// analysis refuses them.
+    #[test]
+    fn wide_envelope_rows_match_dense() {
+        let star = |spokes: u32| {
+            let mut t = Topology {
+                node_count: spokes as usize + 2,
+                reference: 0,
+                ..Default::default()
+            };
+            for k in 0..spokes {
+                t.two.push([1, 2 + k]);
+                t.two.push([2 + k, 2 + (k + 1) % spokes]);
+            }
+            t.branches = t.two.len();
+            t.free = (t.two.len(), t.two.len());
+            for k in 0..spokes {
+                t.two.push([2 + k, 0]);
+            }
+            t.two.push([1, 0]);
+            t
+        };
+        for spokes in [12, 30, 62] {
+            let t = star(spokes);
+            let mut r = Rng(u64::from(spokes));
+            let g: Vec<f64> = (0..t.two.len()).map(|_| r.range(1.0, 50.0)).collect();
+            let rhs: Vec<f64> = (0..t.node_count).map(|_| r.range(-1e3, 1e3)).collect();
+            let mut lu = StructuredLu::default();
+            lu.analyse(&t).unwrap();
+            assert!(lu.env_ok && lu.max_fill_degree() > 10, "{spokes} spokes");
+            assert!(check_against_dense(&t, &g, 1e-8, &rhs));
+            assert!(check_solve_factored(&t, &g, 1e-8, &rhs, u64::from(spokes)));
+        }
+        let mut lu = StructuredLu::default();
+        assert_eq!(lu.analyse(&star(70)), Err(NeedPivoting::TooWide));
+    }
+
     /// A zero diagonal pivot (in the analysed order) is detected, not divided by.
     #[test]
     fn zero_pivot_asks_for_pivoting() {
@@ -1901,6 +2399,27 @@ mod tests {
         }
     }
 
+    /// On a double-track line the breadth-first order makes the envelope exactly the
+    /// fill of a sparse elimination in that order (each pivot's fill neighbours are the
+    /// next steps), so the envelope kernel does no arithmetic on zeros.
+    #[test]
+    fn envelope_is_the_fill_on_double_track_lines() {
+        for (sections, per) in [(8, 0), (8, 1), (8, 3), (40, 3), (200, 1)] {
+            let t = double_track(sections, per);
+            let mut lu = StructuredLu::default();
+            lu.analyse(&t).unwrap();
+            assert!(lu.env_ok);
+            let steps = lu.var.len();
+            let envelope = lu.env_row[steps] as usize - steps;
+            // The front simulation of the same order counts the fill exactly.
+            lu.node_info(&t);
+            lu.find_ladders(&t);
+            lu.junction_level(&t).unwrap();
+            assert_eq!(lu.var.len(), steps);
+            assert_eq!(envelope, lu.nbr_slot.len(), "{sections} sections x {per}");
+        }
+    }
+
     /// Random double-track lines: random train counts per track and section (0 to 4),
     /// random conductances, train slopes of either sign, sometimes a rail cross-bond
     /// in the middle of a section (its nodes become junctions), sometimes a train
@@ -1985,6 +2504,8 @@ mod tests {
             ok += usize::from(check_against_dense(&t, &g, 1e-8, &rhs));
             let mut lu = StructuredLu::default();
             lu.analyse(&t).unwrap();
+            // Symmetric (no converter couplings): solved on the envelope.
+            assert!(lu.env_ok);
             ladder += lu.ladder_unknowns();
             total += lu.unknowns();
         }
@@ -2010,6 +2531,7 @@ mod tests {
                     (&lu.items, &lu.var, &lu.piv, &lu.nbr_off, &lu.nbr_slot),
                     (&lu.nbr_var, &lu.asm_off, &lu.asm, &lu.cpl_off, &lu.cpl),
                     (&lu.ladders, &lu.pairs, &lu.ladder_slots, lu.too_wide),
+                    (lu.env_ok, &lu.env_row, &lu.env_asm, &lu.env_lad),
                 )
             )
         };
