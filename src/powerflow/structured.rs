@@ -1338,7 +1338,7 @@ fn factor_solve_env(
             _ => env_eliminate_any(&st, (row, leak), (env, lower), eb),
         }?;
     }
-    env_backward_all(an, row, env, fa.inv_piv, eb, fa.pf, b);
+    env_backward_all(an, row, lower, fa.inv_piv, eb, fa.pf, b);
     Ok(())
 }
 
@@ -1347,13 +1347,13 @@ fn factor_solve_env(
 fn env_backward_all(
     an: &Analysis,
     row: &[u32],
-    env: &[f64],
+    lower: &[f64],
     inv_piv: &[f64],
     eb: &mut [f64],
     pf: &[PairFactor],
     b: &mut [f64],
 ) {
-    env_backward(row, env, inv_piv, eb);
+    env_backward(row, lower, inv_piv, eb);
     for (&y, &v) in eb.iter().zip(an.var) {
         b[v as usize] = y;
     }
@@ -1429,46 +1429,41 @@ fn env_eliminate_any(
     Ok(inv)
 }
 
-/// `s - sum v[i] x[i]` (in order) for exactly `W` terms.
+/// `s - sum v[i] x[i]` for exactly `W` terms, `x[0]` last: it is the unknown solved
+/// just before, so the other terms are summed while it is computed and only one
+/// product and subtraction per step lie on the serial chain of the substitution (in
+/// order, each step waited for the previous one's whole sum: the reference day's
+/// backward substitutions took half as long again).
 #[inline(always)]
 fn env_dot_sub<const W: usize>(mut s: f64, v: &[f64], x: &[f64]) -> f64 {
     let (v, x): (&[f64; W], &[f64; W]) = (v.try_into().unwrap(), x[..W].try_into().unwrap());
-    for i in 0..W {
+    for i in (0..W).rev() {
         s -= v[i] * x[i];
     }
     s
 }
 
-/// Backward substitution of the scalar steps on the envelope (`b` in step order).
-fn env_backward(row: &[u32], env: &[f64], inv_piv: &[f64], b: &mut [f64]) {
+/// Backward substitution of the scalar steps on the envelope (`b` in step order) with
+/// the lower factor: `x_k = b_k / d_k - sum_j l_kj x_j` (LDL^T: `l = u / d`), so that
+/// the division is off the serial chain too.
+fn env_backward(row: &[u32], lower: &[f64], inv_piv: &[f64], b: &mut [f64]) {
     for k in (0..inv_piv.len()).rev() {
         let (r0, r1) = (row[k] as usize, row[k + 1] as usize);
-        let u = &env[r0 + 1..r1];
+        let l = &lower[r0 + 1..r1];
         let (s, x) = b[k..].split_first_mut().unwrap();
-        let x = &*x;
-        let s = match u.len() {
-            0 => *s,
-            1 => env_dot_sub::<1>(*s, u, x),
-            2 => env_dot_sub::<2>(*s, u, x),
-            3 => env_dot_sub::<3>(*s, u, x),
-            4 => env_dot_sub::<4>(*s, u, x),
-            5 => env_dot_sub::<5>(*s, u, x),
-            6 => env_dot_sub::<6>(*s, u, x),
-            7 => env_dot_sub::<7>(*s, u, x),
-            8 => env_dot_sub::<8>(*s, u, x),
-            _ => u.iter().zip(x).fold(*s, |s, (u, x)| s - u * x),
+        let (y, x) = (*s * inv_piv[k], &*x);
+        *s = match l.len() {
+            0 => y,
+            1 => env_dot_sub::<1>(y, l, x),
+            2 => env_dot_sub::<2>(y, l, x),
+            3 => env_dot_sub::<3>(y, l, x),
+            4 => env_dot_sub::<4>(y, l, x),
+            5 => env_dot_sub::<5>(y, l, x),
+            6 => env_dot_sub::<6>(y, l, x),
+            7 => env_dot_sub::<7>(y, l, x),
+            8 => env_dot_sub::<8>(y, l, x),
+            _ => l.iter().zip(x).rev().fold(y, |s, (l, x)| s - l * x),
         };
-        b[k] = s * inv_piv[k];
-    }
-}
-
-/// `x[i] -= l[i] y` for exactly `W` terms.
-#[inline(always)]
-fn env_axpy<const W: usize>(y: f64, l: &[f64], x: &mut [f64]) {
-    let (l, x): (&[f64; W], &mut [f64; W]) =
-        (l.try_into().unwrap(), (&mut x[..W]).try_into().unwrap());
-    for i in 0..W {
-        x[i] -= l[i] * y;
     }
 }
 
@@ -1482,11 +1477,7 @@ fn solve_factored_env(
     b: &mut [f64],
 ) {
     let Envelope {
-        row,
-        env,
-        lower,
-        b: eb,
-        ..
+        row, lower, b: eb, ..
     } = ev;
     for l in an.ladders {
         ladder_rhs_forward(l, an.pairs, an.reference, pr, pf, b);
@@ -1515,7 +1506,17 @@ fn solve_factored_env(
             }
         }
     }
-    env_backward_all(an, row, env, inv_piv, eb, pf, b);
+    env_backward_all(an, row, lower, inv_piv, eb, pf, b);
+}
+
+/// `x[i] -= l[i] y` for exactly `W` terms.
+#[inline(always)]
+fn env_axpy<const W: usize>(y: f64, l: &[f64], x: &mut [f64]) {
+    let (l, x): (&[f64; W], &mut [f64; W]) =
+        (l.try_into().unwrap(), (&mut x[..W]).try_into().unwrap());
+    for i in 0..W {
+        x[i] -= l[i] * y;
+    }
 }
 
 /// Backward substitution of the whole system, in reverse elimination order.
