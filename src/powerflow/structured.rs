@@ -1115,11 +1115,6 @@ impl StructuredLu {
         if self.too_wide || !self.analysed {
             return Err(NeedPivoting::TooWide);
         }
-        let t = TRASH as usize;
-        for i in 0..STRIDE {
-            self.front[t][i] = 0.0;
-            self.front[i][t] = 0.0;
-        }
         let an = analysis!(self);
         let fa = Factors {
             upper: &mut self.upper,
@@ -1129,16 +1124,23 @@ impl StructuredLu {
             pr: &mut self.pair_rhs,
         };
         // Without converter couplings the matrix is symmetric (every other element stamps
-        // symmetrically) and its scalar steps run on the envelope; otherwise on the front.
+        // symmetrically) and its scalar steps run on the envelope (zeroed by each
+        // factorisation); otherwise on the front.
         let r = if self.env_ok {
             let ev = envelope!(self);
             factor_solve_env(&an, ev, g, leak, fa, b)
         } else {
-            factor_solve(&an, g, leak, &mut self.front, fa, b)
+            let t = TRASH as usize;
+            for i in 0..STRIDE {
+                self.front[t][i] = 0.0;
+                self.front[i][t] = 0.0;
+            }
+            let r = factor_solve(&an, g, leak, &mut self.front, fa, b);
+            if r.is_err() {
+                self.front.fill([0.0; STRIDE]);
+            }
+            r
         };
-        if r.is_err() {
-            self.front.fill([0.0; STRIDE]);
-        }
         self.factored = r.is_ok();
         r
     }
