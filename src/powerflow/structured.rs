@@ -317,8 +317,8 @@ macro_rules! envelope {
 }
 
 impl StructuredLu {
-    /// Analyses `topo` unless it equals the cached topology. Fails when the front would
-    /// exceed [`CAP`] slots.
+    /// Analyses `topo` unless it equals the cached topology. Fails when an envelope row
+    /// (symmetric matrices) or the front (others) would exceed [`CAP`] slots.
     pub fn analyse(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
         if !(self.analysed && self.key == *topo) {
             self.key.clone_from(topo);
