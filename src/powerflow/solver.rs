@@ -75,7 +75,13 @@ pub struct SolverParameters {
     pub max_iterations: usize,
     /// Convergence: raw Newton update `max |dV|` below this times `max(1 V, max |V|)`.
     pub voltage_tolerance_rel: f64,
-    /// Convergence: KCL residual below this at every node.
+    /// Convergence: KCL residual below this at every node. Default 1e-6 A: the bound
+    /// every accepted solution is checked against (see `build_into`), and a twentieth
+    /// of the current the leakage conductance itself draws at each node
+    /// (`leakage_conductance_s` at 2 kV: 20 uA). With 1e-7 A the power flow of the
+    /// reference study's peak hours takes 5.5 % more instructions, the 40-train bench
+    /// step 4.4 % more (`results/bench/2026-12-14-perf8.md`), for voltages that agree
+    /// to 1e-10 relative.
     pub kcl_tolerance_a: f64,
     /// Also accept an iterate whose estimated remaining error is below the voltage
     /// tolerance: after two consecutive full, raw Newton steps with no device changing
@@ -157,7 +163,7 @@ impl Default for SolverParameters {
             dense_max_unknowns: 40,
             max_iterations: 60,
             voltage_tolerance_rel: 1e-6,
-            kcl_tolerance_a: 1e-7,
+            kcl_tolerance_a: 1e-6,
             contraction_estimate: true,
             contraction_estimate_max_q: 0.1,
             chord_steps: true,
