@@ -186,6 +186,41 @@ struct PairRhs {
     gn: [f64; 2],
 }
 
+/// Junction levels kept by [`StructuredLu`] (see [`LevelCache`]). Regular-interval
+/// timetables bring the same section occupancy back every headway: on the reference
+/// study's peak hours 1,409 re-analyses had 292 distinct junction levels, and with 36
+/// kept 79 % of the re-analyses find theirs (with 32, none; the whole day needs 40 for
+/// its 82 %). An entry of the reference network takes about 8 KB.
+const LEVEL_CACHE_ENTRIES: usize = 64;
+
+/// One junction level on the envelope (see `StructuredLu::analyse_uncached`): its key
+/// and what `junction_order`, `build_envelope` and `envelope_stamps` computed from it.
+#[derive(Debug, Default)]
+struct CachedLevel {
+    hash: u64,
+    key: Vec<u32>,
+    items: Vec<u32>,
+    var: Vec<u32>,
+    env_row: Vec<u32>,
+    env_asm: Vec<[u32; 4]>,
+    env_lad: Vec<EnvLadder>,
+}
+
+/// The junction levels analysed last, least recently used first. The junction level
+/// is a function of its key (`rkey`) alone, so a level found here is the one a new
+/// analysis would compute, bit for bit.
+#[derive(Debug, Default)]
+struct LevelCache {
+    levels: Vec<CachedLevel>,
+}
+
+/// FNV-1a over the key's words (a lookup compares whole keys only on equal hashes).
+fn key_hash(key: &[u32]) -> u64 {
+    key.iter().fold(0xcbf2_9ce4_8422_2325, |h, &w| {
+        (h ^ u64::from(w)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 /// Structured sparse LU: cached analysis and numeric workspaces.
 #[derive(Debug, Default)]
 pub(crate) struct StructuredLu {
@@ -211,6 +246,8 @@ pub(crate) struct StructuredLu {
     /// Index in `rkey` of the separator after the junction-level elements.
     rkey_sep: usize,
     junction_level_ok: Option<bool>,
+    /// Earlier junction levels on the envelope.
+    level_cache: LevelCache,
     jqueue: Vec<u32>,
     /// Item of each node.
     pos: Vec<u32>,
@@ -278,6 +315,8 @@ pub(crate) struct StructuredLu {
     factored: bool,
     /// Statistics: analyses performed (not cached).
     pub analyses: u64,
+    /// Statistics: analyses whose junction level came from the cache.
+    pub junction_levels_reused: u64,
 }
 
 /// The analysis of a [`StructuredLu`], borrowed field by field.
@@ -339,8 +378,9 @@ impl StructuredLu {
     fn analyse_uncached(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
         self.node_info(topo);
         self.find_ladders(topo);
-        // Junction level: the elements outside ladders and the ladders' end junctions.
-        // Unchanged while trains only move within (or between) occupied sections.
+        // Junction level: the elements outside ladders, the ladders' end junctions and
+        // the junctions, which determine it. Unchanged while trains only move within
+        // (or between) occupied sections.
         let mut rkey = std::mem::take(&mut self.rkey_scratch);
         rkey.clear();
         rkey.push(topo.node_count as u32);
@@ -360,16 +400,33 @@ impl StructuredLu {
         for l in &self.ladders {
             rkey.extend(l.ends);
         }
+        // The junctions: a node on its own is in no element above.
+        rkey.push(NONE);
+        let r = topo.reference;
+        rkey.extend(
+            (0..topo.node_count as u32)
+                .filter(|&x| x as usize != r && self.node[x as usize].junction),
+        );
         let reuse = self.junction_level_ok.is_some() && rkey == self.rkey;
         std::mem::swap(&mut self.rkey, &mut rkey);
         self.rkey_scratch = rkey;
         if !reuse {
-            if topo.coupling.is_empty() {
+            let symmetric = topo.coupling.is_empty();
+            let hash = if symmetric { key_hash(&self.rkey) } else { 0 };
+            if symmetric && self.cached_level(hash) {
+                self.junction_levels_reused += 1;
+                self.clear_front();
+                self.env_ok = true;
+                self.junction_level_ok = Some(true);
+            } else if symmetric {
                 // Symmetric: the scalar steps run on the envelope, no front to simulate.
                 self.junction_order(topo);
                 self.clear_front();
                 self.env_ok = self.build_envelope(topo).is_some();
                 self.junction_level_ok = Some(self.env_ok);
+                if self.env_ok {
+                    self.cache_level(hash);
+                }
             } else {
                 self.env_ok = false;
                 self.env_row.clear();
@@ -398,6 +455,45 @@ impl StructuredLu {
         // column, a failed factorisation clears everything).
         self.front.resize(STRIDE, [0.0; STRIDE]);
         Ok(())
+    }
+
+    /// Takes the junction level of key `self.rkey` from the cache (moving it to the
+    /// most recent end); whether it was there.
+    fn cached_level(&mut self, hash: u64) -> bool {
+        let levels = &mut self.level_cache.levels;
+        let Some(i) = levels
+            .iter()
+            .position(|c| c.hash == hash && c.key == self.rkey)
+        else {
+            return false;
+        };
+        let c = levels.remove(i);
+        self.items.clone_from(&c.items);
+        self.var.clone_from(&c.var);
+        self.env_row.clone_from(&c.env_row);
+        self.env_asm.clone_from(&c.env_asm);
+        self.env_lad.clone_from(&c.env_lad);
+        levels.push(c);
+        true
+    }
+
+    /// Keeps the junction level just analysed (key `self.rkey`), evicting the least
+    /// recently used one when the cache is full (whose vectors it reuses).
+    fn cache_level(&mut self, hash: u64) {
+        let levels = &mut self.level_cache.levels;
+        let mut c = if levels.len() >= LEVEL_CACHE_ENTRIES {
+            levels.remove(0)
+        } else {
+            CachedLevel::default()
+        };
+        c.hash = hash;
+        c.key.clone_from(&self.rkey);
+        c.items.clone_from(&self.items);
+        c.var.clone_from(&self.var);
+        c.env_row.clone_from(&self.env_row);
+        c.env_asm.clone_from(&self.env_asm);
+        c.env_lad.clone_from(&self.env_lad);
+        levels.push(c);
     }
 
     /// Conductor and train incidences of every node, junctions.
@@ -2551,6 +2647,60 @@ mod tests {
             assert_eq!(r1, r2, "seed {seed}");
             assert_eq!(dump(&seq), dump(&fresh), "seed {seed}");
         }
+    }
+
+    /// The junction levels kept for later analyses (`LevelCache`): an analysis that
+    /// takes its junction level from the cache equals a fresh one.
+    #[test]
+    fn junction_level_from_the_cache_equals_a_fresh_analysis() {
+        let dump = |lu: &StructuredLu| {
+            format!(
+                "{:?}",
+                (
+                    (&lu.items, &lu.var, &lu.ladders, &lu.pairs, lu.too_wide),
+                    (lu.env_ok, &lu.env_row, &lu.env_asm, &lu.env_lad),
+                )
+            )
+        };
+        let mut seq = StructuredLu::default();
+        // Each system comes back after four others.
+        for k in 0..40u64 {
+            let t = random_line_system(k % 5).0;
+            seq.analyse(&t).unwrap();
+            let mut fresh = StructuredLu::default();
+            fresh.analyse(&t).unwrap();
+            assert_eq!(dump(&seq), dump(&fresh), "analysis {k}");
+        }
+        assert!(seq.junction_levels_reused > 0, "no junction level reused");
+    }
+
+    /// Two topologies whose junction levels differ only in their junctions: one
+    /// ladder between nodes 0-1 (A) and 2-3 (B), its pair on nodes 4-5 with node 6 on
+    /// its own, or on nodes 6-5 with node 4 on its own. Regression: the key of the
+    /// junction level did not hold the junctions, so the second analysis reused the
+    /// first one's junction level (node 6 a scalar step, node 4 none).
+    #[test]
+    fn junction_level_is_redone_when_only_the_junctions_change() {
+        let ladder = |c: u32, other: u32| {
+            let t = Topology {
+                node_count: 7,
+                reference: 1,
+                two: vec![[0, c], [c, 2], [1, 5], [5, 3], [c, 5]],
+                coupling: vec![],
+                branches: 4,
+                free: (4, 5),
+            };
+            (t, other)
+        };
+        let mut seq = StructuredLu::default();
+        for (t, alone) in [ladder(4, 6), ladder(6, 4)] {
+            seq.analyse(&t).unwrap();
+            let mut fresh = StructuredLu::default();
+            fresh.analyse(&t).unwrap();
+            assert_eq!(seq.var, fresh.var);
+            assert!(seq.var.contains(&alone), "node {alone} is a junction");
+        }
+        assert_eq!(seq.junction_levels_reused, 0);
     }
 
     #[test]
