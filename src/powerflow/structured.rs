@@ -186,7 +186,7 @@ struct PairRhs {
     gn: [f64; 2],
 }
 
-/// Junction levels kept by [`StructuredLu`] (see [`LevelCache`]). Regular-interval
+/// Junction levels kept by [`StructuredLu`] (`level_cache`). Regular-interval
 /// timetables bring the same section occupancy back every headway: on the reference
 /// study's peak hours 1,409 re-analyses had 292 distinct junction levels, and with 36
 /// kept 79 % of the re-analyses find theirs (with 32, none; the whole day needs 40 for
@@ -204,14 +204,6 @@ struct CachedLevel {
     env_row: Vec<u32>,
     env_asm: Vec<[u32; 4]>,
     env_lad: Vec<EnvLadder>,
-}
-
-/// The junction levels analysed last, least recently used first. The junction level
-/// is a function of its key (`rkey`) alone, so a level found here is the one a new
-/// analysis would compute, bit for bit.
-#[derive(Debug, Default)]
-struct LevelCache {
-    levels: Vec<CachedLevel>,
 }
 
 /// FNV-1a over the key's words (a lookup compares whole keys only on equal hashes).
@@ -246,8 +238,10 @@ pub(crate) struct StructuredLu {
     /// Index in `rkey` of the separator after the junction-level elements.
     rkey_sep: usize,
     junction_level_ok: Option<bool>,
-    /// Earlier junction levels on the envelope.
-    level_cache: LevelCache,
+    /// The junction levels on the envelope analysed last, least recently used first.
+    /// A junction level is a function of its key (`rkey`) alone, so a level found
+    /// here is the one a new analysis would compute, bit for bit.
+    level_cache: Vec<CachedLevel>,
     jqueue: Vec<u32>,
     /// Item of each node.
     pos: Vec<u32>,
@@ -411,20 +405,19 @@ impl StructuredLu {
         std::mem::swap(&mut self.rkey, &mut rkey);
         self.rkey_scratch = rkey;
         if !reuse {
-            let symmetric = topo.coupling.is_empty();
-            let hash = if symmetric { key_hash(&self.rkey) } else { 0 };
-            if symmetric && self.cached_level(hash) {
-                self.junction_levels_reused += 1;
-                self.clear_front();
-                self.env_ok = true;
-                self.junction_level_ok = Some(true);
-            } else if symmetric {
+            if topo.coupling.is_empty() {
                 // Symmetric: the scalar steps run on the envelope, no front to simulate.
-                self.junction_order(topo);
+                let hash = key_hash(&self.rkey);
+                let cached = self.cached_level(hash);
+                if cached {
+                    self.junction_levels_reused += 1;
+                } else {
+                    self.junction_order(topo);
+                }
                 self.clear_front();
-                self.env_ok = self.build_envelope(topo).is_some();
+                self.env_ok = cached || self.build_envelope(topo).is_some();
                 self.junction_level_ok = Some(self.env_ok);
-                if self.env_ok {
+                if !cached && self.env_ok {
                     self.cache_level(hash);
                 }
             } else {
@@ -460,7 +453,7 @@ impl StructuredLu {
     /// Takes the junction level of key `self.rkey` from the cache (moving it to the
     /// most recent end); whether it was there.
     fn cached_level(&mut self, hash: u64) -> bool {
-        let levels = &mut self.level_cache.levels;
+        let levels = &mut self.level_cache;
         let Some(i) = levels
             .iter()
             .position(|c| c.hash == hash && c.key == self.rkey)
@@ -480,7 +473,7 @@ impl StructuredLu {
     /// Keeps the junction level just analysed (key `self.rkey`), evicting the least
     /// recently used one when the cache is full (whose vectors it reuses).
     fn cache_level(&mut self, hash: u64) {
-        let levels = &mut self.level_cache.levels;
+        let levels = &mut self.level_cache;
         let mut c = if levels.len() >= LEVEL_CACHE_ENTRIES {
             levels.remove(0)
         } else {
@@ -2649,7 +2642,7 @@ mod tests {
         }
     }
 
-    /// The junction levels kept for later analyses (`LevelCache`): an analysis that
+    /// The junction levels kept for later analyses (`level_cache`): an analysis that
     /// takes its junction level from the cache equals a fresh one.
     #[test]
     fn junction_level_from_the_cache_equals_a_fresh_analysis() {
