@@ -190,7 +190,7 @@ struct PairRhs {
 /// timetables bring the same section occupancy back every headway: on the reference
 /// study's peak hours 1,409 re-analyses had 292 distinct junction levels, and with 36
 /// kept 79 % of the re-analyses find theirs (with 32, none; the whole day needs 40 for
-/// its 82 %). An entry of the reference network takes about 8 KB.
+/// its 82 %). An entry of the reference network takes about 9 KB.
 const LEVEL_CACHE_ENTRIES: usize = 64;
 
 /// One junction level on the envelope (see `StructuredLu::analyse_uncached`): its key
