@@ -11,7 +11,7 @@
 //! previous solution is a valid warm start.
 //!
 //! Series: trains on 20 km (20, 100, 400), line length at 2 trains per km (20, 100,
-//! 500 km), and the linear solvers (structured, faer sparse, dense) on 40 trains.
+//! 500, 1000, 2000 km), and the linear solvers (structured, faer sparse, dense) on 40 trains.
 //!
 //! Run: `cargo bench --bench powerflow`.
 
@@ -182,7 +182,7 @@ impl Scenario {
 
 /// Times step k (cycling over 1..STEPS) warm-started from the solution of step k - 1;
 /// the solver (workspaces, cached analyses) and the output solution are reused as in a
-/// simulation (`solve_into`: no allocation per step).
+/// simulation (`solve_into`: no allocation per step once the solver is warm).
 fn timestep(bencher: Bencher, length_km: f64, n_trains: usize, with_build: bool) {
     timestep_with(
         bencher,
@@ -206,6 +206,17 @@ fn timestep_with(
         ..Default::default()
     });
     let mut out = PowerFlowSolution::default();
+    // One pass over the steps first, as a long simulation's solver has made: divan
+    // takes one iteration per sample on the long lines, so without it most samples
+    // would be the cold solver's first pass (its workspaces and junction-level cache
+    // growing), not the steady state.
+    for k in 1..STEPS {
+        let warm = Some(sc.solutions[k - 1].node_voltages_v.as_slice());
+        let (net, trains) = &sc.steps[k];
+        solver
+            .solve_into(net, trains, warm, &mut out)
+            .expect("power flow");
+    }
     let mut k = 0;
     bencher.bench_local(|| {
         k = k % (STEPS - 1) + 1;
@@ -246,8 +257,10 @@ fn scaling_20km(bencher: Bencher, n_trains: usize) {
     timestep(bencher, 20.0, n_trains, false);
 }
 
-/// Scaling with the line length at 2 trains per km.
-#[divan::bench(args = [20, 100, 500])]
+/// Scaling with the line length at 2 trains per km. From about 500 km on, some train
+/// changes the element pattern and some device changes piece in every step, so the
+/// cost per km stops rising there: 1000 and 2000 km show the asymptote.
+#[divan::bench(args = [20, 100, 500, 1000, 2000])]
 fn scaling_length_km(bencher: Bencher, length_km: usize) {
     timestep(bencher, length_km as f64, 2 * length_km, false);
 }
@@ -271,6 +284,8 @@ fn main() {
         (20.0, 400),
         (100.0, 200),
         (500.0, 1000),
+        (1000.0, 2000),
+        (2000.0, 4000),
     ] {
         let sc = Scenario::new(l, n);
         let (it, tot, collapse) = sc.stats();
