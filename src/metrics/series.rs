@@ -83,6 +83,27 @@ pub struct DurationPoint {
 struct Prefix {
     values: Vec<Dd>,
     squares: Vec<Dd>,
+    /// The `hi` parts of `values` and `squares`, contiguous for [`max_window`]'s screen.
+    values_hi: Vec<f64>,
+    squares_hi: Vec<f64>,
+    /// Bounds on how far the difference of two `hi` parts of `values` (of `squares`)
+    /// lies from [`Dd::minus`] of the two sums (see [`screening_bound`]).
+    values_bound: f64,
+    squares_bound: f64,
+}
+
+/// Unit roundoff of f64 (half the machine epsilon).
+const UNIT_ROUNDOFF: f64 = f64::EPSILON / 2.0;
+
+/// Bound on `|fl(a.hi - b.hi) - a.minus(b)|` for any two sums of a prefix whose parts
+/// satisfy `|hi| <= max_hi` and `|lo| <= max_lo`. `minus` rounds
+/// `s + (e + (a.lo - b.lo))`, where `s = fl(a.hi - b.hi)` and `e` (`|e| <= u |s|`,
+/// `|s| <= 2 (1 + u) max_hi`) is its exact error, so the distance is at most
+/// `2 u |s| + 2 max_lo (1 + 3 u)` to first order in the unit roundoff `u` (Higham,
+/// *Accuracy and Stability of Numerical Algorithms*, 2nd ed., section 2.2); the factors
+/// 2.5 and 5 leave room for the second-order terms and this expression's own rounding.
+fn screening_bound(max_hi: f64, max_lo: f64) -> f64 {
+    2.5 * max_lo + 5.0 * UNIT_ROUNDOFF * max_hi
 }
 
 impl Prefix {
@@ -98,11 +119,25 @@ impl Prefix {
             values.push(v);
             squares.push(q);
         }
-        Prefix { values, squares }
+        let bound = |p: &[Dd]| {
+            let (hi, lo) = p.iter().fold((0.0f64, 0.0f64), |(h, l), d| {
+                (h.max(d.hi().abs()), l.max(d.lo().abs()))
+            });
+            screening_bound(hi, lo)
+        };
+        Prefix {
+            values_bound: bound(&values),
+            squares_bound: bound(&squares),
+            values_hi: values.iter().map(|d| d.hi()).collect(),
+            squares_hi: squares.iter().map(|d| d.hi()).collect(),
+            values,
+            squares,
+        }
     }
 
     /// Sums of the `k` samples ending before index `j` (samples `j - k .. j`), for
     /// `j = k ..= n`, as `(j, sum, sum of squares)`. Requires `1 <= k <= n`.
+    #[cfg(test)]
     fn windows(&self, k: usize) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
         // Slices zipped rather than indexed: no bounds check per window.
         let ends = self.values[k..].iter().zip(&self.squares[k..]);
@@ -111,6 +146,62 @@ impl Prefix {
             .enumerate()
             .map(move |(i, ((v, q), (v0, q0)))| (i + k, v.minus(*v0), q.minus(*q0)))
     }
+}
+
+/// The largest `minus(p[j], p[j - k]) / k` over `j = k ..= n` and the first `j` that
+/// reaches it (`k` if none exceeds minus infinity), for prefix sums `p` with `hi` parts
+/// `hi` and screening bound `bound` ([`screening_bound`]). Equal, bit for bit, to
+/// evaluating every window exactly, at the cost of one subtraction for most windows:
+/// with `A` the largest leading-part difference `fl(hi[j] - hi[j - k])`, a window whose
+/// difference is below `A - 4 bound - 8 u |A|` has an exact sum more than
+/// `2 bound + 8 u |A|` below the sum at the window that reaches `A`, a gap that the
+/// rounding of the division by `k` cannot close; so every window that can hold the
+/// maximum (or tie with it) is evaluated exactly, in order, with the same strict
+/// comparison.
+fn max_window(p: &[Dd], hi: &[f64], k: usize, bound: f64) -> (f64, usize) {
+    const LANES: usize = 4;
+    debug_assert_eq!(p.len(), hi.len());
+    let kf = k as f64;
+    // Leading-part differences of the windows ending at k.., in chunks of four
+    // (contiguous `hi` parts: the screen vectorises).
+    let (ends, starts) = (&hi[k..], &hi[..hi.len() - k]);
+    let chunks = || ends.chunks_exact(LANES).zip(starts.chunks_exact(LANES));
+    let tail = ends.len() - ends.len() % LANES;
+    let lead = |e: &[f64], s: &[f64]| -> [f64; LANES] { std::array::from_fn(|l| e[l] - s[l]) };
+    let mut lanes = [f64::NEG_INFINITY; LANES];
+    for (e, s) in chunks() {
+        let a = lead(e, s);
+        for l in 0..LANES {
+            lanes[l] = if a[l] > lanes[l] { a[l] } else { lanes[l] };
+        }
+    }
+    let top = lanes
+        .into_iter()
+        .chain(ends[tail..].iter().zip(&starts[tail..]).map(|(e, s)| e - s))
+        .fold(f64::NEG_INFINITY, |t, a| if a > t { a } else { t });
+    let floor = top - 4.0 * bound - 8.0 * UNIT_ROUNDOFF * top.abs();
+    let (mut best, mut best_j) = (f64::NEG_INFINITY, k);
+    let mut exact = |j: usize| {
+        let mean = p[j].minus(p[j - k]) / kf;
+        if mean > best {
+            (best, best_j) = (mean, j);
+        }
+    };
+    for (c, (e, s)) in chunks().enumerate() {
+        let a = lead(e, s);
+        if a.iter().fold(false, |any, &x| any | (x >= floor)) {
+            let j0 = k + c * LANES;
+            (0..LANES)
+                .filter(|&l| a[l] >= floor)
+                .for_each(|l| exact(j0 + l));
+        }
+    }
+    for j in k + tail..p.len() {
+        if hi[j] - hi[j - k] >= floor {
+            exact(j);
+        }
+    }
+    (best, best_j)
 }
 
 impl<'a> Series<'a> {
@@ -230,7 +321,9 @@ impl<'a> Series<'a> {
     /// A trailing window of `k` samples ending at step `j` averages samples
     /// `j - k + 1 ..= j`; the maximum is taken over every `j >= k - 1` (windows that fit
     /// entirely inside the run). Each window costs O(n) through compensated prefix sums
-    /// (mean = (S_j - S_{j-k}) / k, mean square likewise from the sums of squares).
+    /// (mean = (S_j - S_{j-k}) / k, mean square likewise from the sums of squares),
+    /// evaluated exactly only where a one-subtraction screen cannot rule the window out
+    /// ([`max_window`]).
     ///
     /// Windows longer than the run (`k > n`) report the mean and RMS of the whole run,
     /// ending at the end of the run, flagged `window_longer_than_run`: the load the
@@ -265,21 +358,14 @@ impl<'a> Series<'a> {
                     };
                 }
                 let kf = k as f64;
-                let (mut best_mean, mut best_mean_j) = (f64::NEG_INFINITY, k);
-                let (mut best_ms, mut best_ms_j) = (f64::NEG_INFINITY, k);
                 // Trailing-window mean (1/k) sum_{i=j-k}^{j-1} x_i and RMS
                 // sqrt((1/k) sum x_i^2) for every window end j (domain.md section 4 rating
                 // practice: the maximum of each window's RMS current / mean power).
-                for (j, s, q) in prefix.windows(k) {
-                    let mean = s / kf;
-                    let mean_square = q / kf;
-                    if mean > best_mean {
-                        (best_mean, best_mean_j) = (mean, j);
-                    }
-                    if mean_square > best_ms {
-                        (best_ms, best_ms_j) = (mean_square, j);
-                    }
-                }
+                let p = &prefix;
+                let (best_mean, best_mean_j) =
+                    max_window(&p.values, &p.values_hi, k, p.values_bound);
+                let (best_ms, best_ms_j) =
+                    max_window(&p.squares, &p.squares_hi, k, p.squares_bound);
                 WindowMax {
                     duration_s,
                     effective_duration_s: kf * self.dt_s,
@@ -510,6 +596,100 @@ mod tests {
             }))
             .collect();
         assert_ne!(prefix[3] - prefix[2], x[2] * x[2]);
+    }
+
+    /// `max_window` without the screen: every window evaluated exactly.
+    fn max_window_direct(p: &[Dd], k: usize) -> (f64, usize) {
+        let kf = k as f64;
+        let (mut best, mut best_j) = (f64::NEG_INFINITY, k);
+        for j in k..p.len() {
+            let mean = p[j].minus(p[j - k]) / kf;
+            if mean > best {
+                (best, best_j) = (mean, j);
+            }
+        }
+        (best, best_j)
+    }
+
+    /// The screened maxima equal the exhaustive ones bit for bit (value and first end),
+    /// for the means and the mean squares, on series built to defeat a screen: ties
+    /// (integers, plateaus, constants, all zeros), a huge spike before small windows,
+    /// sign changes, rising ramps and values near `MAX_MAGNITUDE`'s square root.
+    fn screened_equals_direct(x: &[f64]) {
+        let p = Prefix::new(x);
+        let n = x.len();
+        for k in [1, 2, 3, 7, 60, n.div_ceil(2), n] {
+            if k > n {
+                continue;
+            }
+            for (pre, hi, bound) in [
+                (&p.values, &p.values_hi, p.values_bound),
+                (&p.squares, &p.squares_hi, p.squares_bound),
+            ] {
+                let (a, ja) = max_window(pre, hi, k, bound);
+                let (b, jb) = max_window_direct(pre, k);
+                assert_eq!(
+                    (a.to_bits(), ja),
+                    (b.to_bits(), jb),
+                    "k {k}: {a} at {ja} vs {b} at {jb}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn screened_window_maxima_equal_exhaustive_ones_on_hard_series() {
+        let n = 500;
+        let cases: Vec<Vec<f64>> = vec![
+            vec![0.0; n],
+            vec![1234.5; n],
+            (0..n).map(|i| (i % 5) as f64).collect(),
+            (0..n)
+                .map(|i| if (i / 50) % 2 == 0 { 3.0 } else { -3.0 })
+                .collect(),
+            (0..n).map(|i| i as f64 * 0.1).collect(),
+            (0..n).map(|i| -(i as f64)).collect(),
+            std::iter::once(1e12)
+                .chain((0..n).map(|i| 0.25 + (i % 7) as f64))
+                .collect(),
+            (0..n)
+                .map(|i| if i % 97 < 20 { 1e49 } else { -1e49 })
+                .collect(),
+            (0..n).map(|i| 0.1 * (i % 3) as f64 + 0.2).collect(),
+            vec![-5.0],
+        ];
+        for x in &cases {
+            screened_equals_direct(x);
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn screened_window_maxima_equal_exhaustive_ones(
+            seed in proptest::prelude::any::<u64>(),
+            n in 1usize..400,
+            levels in 1u32..6,
+            scale_exp in -3i32..7,
+        ) {
+            // Few distinct levels (ties) times a random scale, with sparse spikes.
+            let mut g = seed | 1;
+            let mut next = || {
+                g ^= g << 13;
+                g ^= g >> 7;
+                g ^= g << 17;
+                g
+            };
+            let scale = 10f64.powi(scale_exp);
+            let x: Vec<f64> = (0..n)
+                .map(|_| {
+                    let r = next();
+                    let level = (r % levels as u64) as f64 - 1.0;
+                    let spike = if r >> 60 == 0 { 1e6 } else { 0.0 };
+                    (level + spike) * scale
+                })
+                .collect();
+            screened_equals_direct(&x);
+        }
     }
 
     /// A day at 1.2 s steps (72 000 samples) of a substation-like current: a base load

@@ -33,6 +33,16 @@ impl Dd {
         self.hi + self.lo
     }
 
+    /// The leading part: the sum to within `|lo|`.
+    pub(crate) fn hi(self) -> f64 {
+        self.hi
+    }
+
+    /// The trailing part (the accumulated rounding errors).
+    pub(crate) fn lo(self) -> f64 {
+        self.lo
+    }
+
     /// `self - other`, rounded to `f64` once: the difference of the `hi` parts is exact
     /// (TwoSum), so only the final rounding is lost.
     pub(crate) fn minus(self, other: Dd) -> f64 {
