@@ -113,6 +113,16 @@ pub struct SolverParameters {
     /// like any other. Only the structured LU keeps its factors between solves. On the
     /// reference study's peak hours: 4.148 G -> 4.010 G instructions.
     pub chord_from_previous_solve: bool,
+    /// After a step solved with factors computed in the same solve, evaluate the
+    /// residual from the step instead of from the branches (`Problem::evaluate_after_step`:
+    /// the branch currents' change is `G d = -f - D d`, known from the solve), which
+    /// leaves the device evaluations and O(nodes) vector work. The result differs from
+    /// a direct evaluation by the solve's rounding: on the reference study's peak hours,
+    /// at every accepted iterate, by at most 2.3e-8 A (median 1e-8 A), against a
+    /// `kcl_tolerance_a` of 1e-6 A (`results/bench/2026-12-15-perf10.md`). Steps on the
+    /// previous solve's factors, whose branch part is the previous network's, are
+    /// evaluated directly.
+    pub implicit_residual: bool,
     /// Line search always on from this (1-based) iteration.
     pub line_search_from_iteration: usize,
     /// Line search also on when `max |dV|` exceeds this times the reference voltage.
@@ -169,6 +179,7 @@ impl Default for SolverParameters {
             chord_steps: true,
             chord_max_drift_rel: 3e-3,
             chord_from_previous_solve: true,
+            implicit_residual: true,
             line_search_from_iteration: 4,
             line_search_large_step_rel: 0.1,
             line_search_armijo: 1e-4,
@@ -475,6 +486,12 @@ impl Linear {
         self.g[self.dev0 + k] = g;
     }
 
+    /// Every slope after the branches (devices, converter inputs, couplings), as the last
+    /// factorisation used them.
+    fn device_g(&self) -> &[f64] {
+        &self.g[self.dev0..]
+    }
+
     /// Slopes of the first `n` devices, as written one by one by [`Linear::set_device`].
     #[inline]
     fn device_slopes_mut(&mut self, n: usize) -> &mut [f64] {
@@ -627,31 +644,71 @@ impl Problem<'_> {
 
     /// Fills `e.f`, `e.pts`, `e.merit`, `e.max_f`, `e.valid` from `e.v`.
     fn evaluate(&self, e: &mut Eval) {
-        let net = self.net;
-        let n = net.node_count;
-        let r = net.reference_node;
-        let leak = self.params.leakage_conductance_s;
-        let umin = self.params.min_train_voltage_v;
-        let cap = self.u_cap;
-        let (ns, nt, nc) = (self.subs.len(), self.tms.len(), self.convs.len());
-        let nb = self.gb.len();
-        let ndev = ns + nt + nc;
+        let n = self.net.node_count;
         e.f.resize(n, 0.0);
-        e.pts.resize(ndev, IDLE_POINT);
-        e.cin.resize(nc, ConvIn::default());
-        let v = &e.v[..n];
+        self.linear_currents(&e.v[..n], &mut e.f[..n]);
+        let (valid, umax) = self.device_currents(e);
+        self.finish(e, valid, umax);
+    }
+
+    /// [`Self::evaluate`] at `e.v = cur.v + alpha d`, where `d` solves `J d = -f(cur.v)`
+    /// (reference row excluded) with a Jacobian `J` whose slopes after the branches are
+    /// `g` (element order of [`Linear`]) and whose branch part is this problem's. The
+    /// linear part of the residual then needs no branch loop: with `G` the branch and
+    /// leakage matrix, `G d = -f(cur.v) - D d`, so
+    /// `f(v) = (1 - alpha) f(cur.v) + f_dev(v) - f_dev(cur.v) - alpha D d` on every row
+    /// but the reference's, which is minus the sum of the others (every element's
+    /// current leaves one node and enters another). Exact up to the rounding of the
+    /// solve (see `SolverParameters::implicit_residual`).
+    fn evaluate_after_step(&self, cur: &Eval, alpha: f64, d: &[f64], g: &[f64], e: &mut Eval) {
+        let n = self.net.node_count;
+        e.f.resize(n, 0.0);
         let f = &mut e.f[..n];
+        let full = alpha == 1.0;
+        if full {
+            f.fill(0.0);
+        } else {
+            for (t, &c) in f.iter_mut().zip(&cur.f[..n]) {
+                *t = (1.0 - alpha) * c;
+            }
+        }
+        // Minus the devices' currents at `cur.v` and their linearised change `alpha D d`:
+        // two-terminal devices (substations, trains, converter outputs, converter inputs),
+        // then the converters' couplings (input current against output voltage).
+        let (ndev, nc) = (
+            self.subs.len() + self.tms.len() + self.convs.len(),
+            self.convs.len(),
+        );
+        let nb = self.gb.len();
+        let d = &d[..n];
+        let dev_nodes = &self.two[nb..nb + ndev + nc];
+        let currents = cur.pts[..ndev]
+            .iter()
+            .map(|p| p.i)
+            .chain(cur.cin[..nc].iter().map(|c| c.i));
+        for ((&[a, b], &gj), i) in dev_nodes.iter().zip(g).zip(currents) {
+            let (a, b) = (a as usize, b as usize);
+            let c = i + alpha * gj * (d[a] - d[b]);
+            f[a] -= c;
+            f[b] += c;
+        }
+        for (cv, &gx) in self.net.converters.iter().zip(&g[ndev + nc..]) {
+            let x = alpha * gx * (d[cv.output_pos_node] - d[cv.output_neg_node]);
+            f[cv.input_pos_node] -= x;
+            f[cv.input_neg_node] += x;
+        }
+        let (valid, umax) = self.device_currents(e);
+        self.finish_after_step(e, valid, umax);
+    }
+
+    /// Leakage and branch currents leaving each node at `v` into `f`.
+    fn linear_currents(&self, v: &[f64], f: &mut [f64]) {
+        let r = self.net.reference_node;
+        let leak = self.params.leakage_conductance_s;
+        let nb = self.gb.len();
         // Element terminals: branches, substations, trains, converter outputs, converter
         // inputs (see `fill_topology`).
         let br_nodes = &self.two[..nb];
-        let mut valid = true;
-        // Largest |device voltage| (NaN ignored): some device is out of the box iff it
-        // exceeds `cap`.
-        let mut umax = 0.0f64;
-        let mut track = |u: f64| {
-            let a = u.abs();
-            umax = if a > umax { a } else { umax };
-        };
         // Leakage to the reference: every node but the reference, summed in node order
         // into the reference row (the reference's own term is 0).
         for (fi, &vi) in f.iter_mut().zip(v) {
@@ -677,6 +734,29 @@ impl Problem<'_> {
         for (ab, &g) in br_nodes[odd..].iter().zip(&self.gb[odd..]) {
             branch(ab, g);
         }
+    }
+
+    /// Adds the device currents at `e.v` to `e.f` and fills `e.pts`, `e.cin`; returns
+    /// whether every device is defined there and the largest |device voltage|.
+    fn device_currents(&self, e: &mut Eval) -> (bool, f64) {
+        let net = self.net;
+        let n = net.node_count;
+        let umin = self.params.min_train_voltage_v;
+        let (ns, nt, nc) = (self.subs.len(), self.tms.len(), self.convs.len());
+        let nb = self.gb.len();
+        let ndev = ns + nt + nc;
+        e.pts.resize(ndev, IDLE_POINT);
+        e.cin.resize(nc, ConvIn::default());
+        let v = &e.v[..n];
+        let f = &mut e.f[..n];
+        let mut valid = true;
+        // Largest |device voltage| (NaN ignored): some device is out of the box iff it
+        // exceeds `cap`.
+        let mut umax = 0.0f64;
+        let mut track = |u: f64| {
+            let a = u.abs();
+            umax = if a > umax { a } else { umax };
+        };
         let sub_nodes = &self.two[nb..nb + ns];
         for ((&[a, b], m), pt) in sub_nodes.iter().zip(self.subs).zip(&mut e.pts[..ns]) {
             let (a, b) = (a as usize, b as usize);
@@ -747,9 +827,26 @@ impl Problem<'_> {
             f[ineg] -= ci.i;
             *cin = ci;
         }
+        (valid, umax)
+    }
+
+    /// [`Self::finish`] after [`Self::evaluate_after_step`], with the reference row set
+    /// to minus the sum of the others.
+    fn finish_after_step(&self, e: &mut Eval, valid: bool, umax: f64) {
+        let r = self.net.reference_node;
+        let f = &mut e.f[..self.net.node_count];
+        f[r] = 0.0;
+        f[r] = -f.iter().fold(0.0, |s, &c| s + c);
+        self.finish(e, valid, umax);
+    }
+
+    /// The norms of `e.f` and the validity flags of `e`.
+    fn finish(&self, e: &mut Eval, mut valid: bool, umax: f64) {
+        let r = self.net.reference_node;
+        let f = &mut e.f[..self.net.node_count];
         // Squared residual over the unknowns (the reference row excluded), largest
         // residual over all nodes.
-        let oob = umax > cap;
+        let oob = umax > self.u_cap;
         let fr = std::mem::replace(&mut f[r], 0.0);
         let mut merit = sum_sq(f);
         let max_f = max_abs(f, 0.0).max(fr.abs());
@@ -839,14 +936,19 @@ struct NewtonState {
 }
 
 impl NewtonState {
-    /// Evaluates `cur.v + alpha d` into `trial` (`d` is 0 at the reference).
-    fn trial_at(&mut self, prob: &Problem, alpha: f64) {
+    /// Evaluates `cur.v + alpha d` into `trial` (`d` is 0 at the reference): from the
+    /// step when `d` was solved with factors of this problem whose slopes after the
+    /// branches are `step_g` ([`Problem::evaluate_after_step`]), else directly.
+    fn trial_at(&mut self, prob: &Problem, alpha: f64, step_g: Option<&[f64]>) {
         let t = &mut self.trial;
         t.v.resize(self.cur.v.len(), 0.0);
         for ((tv, &v), &d) in t.v.iter_mut().zip(&self.cur.v).zip(&self.d) {
             *tv = v + alpha * d;
         }
-        prob.evaluate(t);
+        match step_g {
+            Some(g) => prob.evaluate_after_step(&self.cur, alpha, &self.d, g, t),
+            None => prob.evaluate(t),
+        }
     }
 
     /// Applies the kink-stepping limiters of every device to the step `self.d`.
@@ -996,6 +1098,9 @@ impl NewtonState {
                 self.newton_rhs(r);
                 lin.solve(&mut self.d).map_err(|_| Fail::Singular)?;
             }
+            // Factors of this run belong to this network (a chord step on the previous
+            // solve's factors does not).
+            let step_g = (p.implicit_residual && self.factored_last_run).then(|| lin.device_g());
 
             let raw = max_abs(&self.d, 0.0);
             let vscale = max_abs(&self.cur.v, 1.0);
@@ -1004,7 +1109,7 @@ impl NewtonState {
             alpha = self.dead_zone_cap(prob, alpha);
             let use_ls = it >= p.line_search_from_iteration
                 || raw > p.line_search_large_step_rel * prob.v_ref;
-            self.trial_at(prob, alpha);
+            self.trial_at(prob, alpha, step_g);
             if self.trial.out_of_box {
                 box_hits += 1;
                 if box_hits >= p.box_exit_limit {
@@ -1032,7 +1137,7 @@ impl NewtonState {
                     if alpha < p.line_search_min_step {
                         break;
                     }
-                    self.trial_at(prob, alpha);
+                    self.trial_at(prob, alpha, step_g);
                     if self.trial.valid && self.trial.merit < best.0 {
                         best = (self.trial.merit, alpha);
                     }
@@ -1042,7 +1147,7 @@ impl NewtonState {
                     if !best.0.is_finite() {
                         return Err(Fail::NoValidStep);
                     }
-                    self.trial_at(prob, best.1);
+                    self.trial_at(prob, best.1, step_g);
                 }
             }
             if self.trial.merit >= self.cur.merit {

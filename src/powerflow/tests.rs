@@ -1179,6 +1179,43 @@ fn chord_from_previous_solve_saves_factorisations() {
     assert_fewer_factorisations(SolverParameters::default(), within_solve_only);
 }
 
+/// The residual evaluated from the step (`SolverParameters::implicit_residual`) leads to
+/// the solutions of the direct evaluation: on the warm-started moving-trains sequence
+/// both pass `check_solution` (KCL recomputed from the branches at every node) with the
+/// same Newton steps, and their voltages agree far inside the tolerance.
+#[test]
+fn residual_from_the_step_agrees_with_direct_evaluation() {
+    let direct = SolverParameters {
+        implicit_residual: false,
+        ..SolverParameters::default()
+    };
+    let mut from_step = PowerFlowSolver::new(SolverParameters::default());
+    let mut evaluated = PowerFlowSolver::new(direct);
+    let (mut a, mut b) = (PowerFlowSolution::default(), PowerFlowSolution::default());
+    let (x0, v) = moving_trains(16);
+    for step in 0..40 {
+        let (net, trains) = moving_trains_step(&x0, &v, step);
+        let warm_a = (step > 0).then(|| a.node_voltages_v.clone());
+        let warm_b = (step > 0).then(|| b.node_voltages_v.clone());
+        from_step
+            .solve_into(&net, &trains, warm_a.as_deref(), &mut a)
+            .unwrap();
+        evaluated
+            .solve_into(&net, &trains, warm_b.as_deref(), &mut b)
+            .unwrap();
+        check_solution(&net, &trains, &a, from_step.params());
+        check_solution(&net, &trains, &b, evaluated.params());
+        assert_eq!(a.iterations, b.iterations, "step {step}");
+        for (x, y) in a.node_voltages_v.iter().zip(&b.node_voltages_v) {
+            assert!(
+                (x - y).abs() <= 1e-9 * x.abs().max(1.0),
+                "step {step}: {x} vs {y}"
+            );
+        }
+    }
+    assert_eq!(from_step.newton_steps(), evaluated.newton_steps());
+}
+
 /// A simulated sequence on a double-track line: the structured solver, reused through
 /// `solve_into` with two alternating solutions, agrees with fresh dense solves at every
 /// step, never falls back to the pivoted LU, and re-analyses only changed patterns.
