@@ -1813,11 +1813,18 @@ impl PowerFlowSolver {
         // Sums in four lanes (no long chain of dependent additions).
         let mut closs = [0.0f64; 4];
         sc.branch_currents_a.clear();
-        for (k, (b, &g)) in net.branches.iter().zip(ctx.gb).enumerate() {
-            let dv = v[b.from] - v[b.to];
-            sc.branch_currents_a.push(dv * g);
-            closs[k & 3] += dv * dv * g;
-        }
+        // `extend` over slices: one reservation, no capacity test per branch.
+        let currents = net
+            .branches
+            .iter()
+            .zip(ctx.gb)
+            .enumerate()
+            .map(|(k, (b, &g))| {
+                let dv = v[b.from] - v[b.to];
+                closs[k & 3] += dv * dv * g;
+                dv * g
+            });
+        sc.branch_currents_a.extend(currents);
         let conductor_loss_w = (closs[0] + closs[1]) + (closs[2] + closs[3]);
         let r = net.reference_node;
         let vr = v.get(r).copied().unwrap_or(0.0);
