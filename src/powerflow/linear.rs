@@ -61,6 +61,10 @@ impl DenseLu {
     }
 
     /// Factors `values` (row-major) and solves in place; `rhs` becomes the solution.
+    // Not inlined: inlined into `Linear::solve` it kept its bounds checks in the inner
+    // loops (`solver_20km_40_trains`, the three solvers, took 23 % more instructions,
+    // all in the dense LU; perf10).
+    #[inline(never)]
     pub fn solve(&mut self, values: &[f64], rhs: &mut [f64]) -> Result<(), Singular> {
         let m = self.m;
         self.a.clear();
