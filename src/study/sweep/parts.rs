@@ -273,8 +273,8 @@ pub struct PartWriter {
 }
 
 impl PartWriter {
-    /// Opens the part file of `shard` for appending, creating it with its header lines, or
-    /// cutting off an incomplete last line left by an interrupted run.
+    /// Opens the part file of `shard` for appending, creating it with its header lines
+    /// (atomically), or cutting off an incomplete last line left by an interrupted run.
     pub fn open(
         dir: &Path,
         shard: Shard,
@@ -307,14 +307,17 @@ impl PartWriter {
                 f
             }
             None => {
-                let mut f = OpenOptions::new()
+                // Written whole to a temporary file and renamed into place: the shards
+                // of a job array start together and each scans every part file, so a
+                // part file must never be seen without its header lines.
+                let mut headers = Vec::new();
+                write_headers(&mut headers, fingerprint, shard, header_row)
+                    .map_err(|e| SweepError::io(&path, e))?;
+                crate::report::write_atomic(&path, &headers)?;
+                OpenOptions::new()
                     .append(true)
-                    .create_new(true)
                     .open(&path)
-                    .map_err(|e| SweepError::io(&path, e))?;
-                write_headers(&mut f, fingerprint, shard, header_row)
-                    .map_err(|e| SweepError::io(&path, e))?;
-                f
+                    .map_err(|e| SweepError::io(&path, e))?
             }
         };
         Ok(PartWriter {
@@ -337,7 +340,7 @@ impl PartWriter {
 }
 
 fn write_headers(
-    f: &mut File,
+    f: &mut impl Write,
     fingerprint: &str,
     shard: Shard,
     header_row: &[u8],
@@ -410,6 +413,42 @@ pub fn ranges(indices: &[u64]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Regression (a sharded sweep's CI run, 2026-12-15): the shards of a job array start
+    /// together, and each scans every part file at its start; one shard read another's
+    /// part file between its creation and its header lines ("not a railflow sweep part
+    /// file of this version (first line)") and failed. A part file must appear with its
+    /// header lines in place.
+    #[test]
+    fn a_part_file_never_shows_without_its_headers() {
+        let header_row = b"scenario,status\n";
+        for round in 0..50 {
+            let tmp = tempfile::tempdir().unwrap();
+            let dir = tmp.path().to_owned();
+            let parts = dir.join("parts");
+            std::fs::create_dir_all(&parts).unwrap();
+            let done = std::sync::atomic::AtomicBool::new(false);
+            std::thread::scope(|scope| {
+                scope.spawn(|| {
+                    for index in 0..16 {
+                        let shard = Shard { index, count: 16 };
+                        PartWriter::open(&dir, shard, "fp", header_row, None).unwrap();
+                    }
+                    done.store(true, std::sync::atomic::Ordering::SeqCst);
+                });
+                loop {
+                    let finished = done.load(std::sync::atomic::Ordering::SeqCst);
+                    for path in list_parts(&parts).unwrap() {
+                        let scan = scan_part(&path, "fp", header_row, 16, |_, _, _| Ok(()));
+                        assert!(scan.is_ok(), "round {round}: {path:?}: {scan:?}");
+                    }
+                    if finished {
+                        break;
+                    }
+                }
+            });
+        }
+    }
 
     #[test]
     fn shards_partition_the_scenarios() {
