@@ -1107,14 +1107,19 @@ fn moving_trains_step(x0: &[f64], v: &[f64], step: usize) -> (Network, Vec<Train
     double_track(10.0, &xs, &powers)
 }
 
-/// Runs the warm-started sequence of [`moving_trains`] with `fewer` and `more`: both
-/// reach the same solutions within the tolerance (each checked by `check_solution`),
-/// and `fewer` needs fewer factorisations. Returns the Newton steps of `fewer`
-/// (factored, chord).
-fn assert_fewer_factorisations(fewer: SolverParameters, more: SolverParameters) -> (u64, u64) {
+/// Runs the warm-started sequence of [`moving_trains`] (16 trains, 40 steps) with one
+/// solver for `pa` and one for `pb`: at every step both solutions pass
+/// `check_solution` and the KCL tolerance, their voltages agree to `rel` (relative,
+/// at least 1 V), and `each(step, a, b)` sees them. Returns the two solvers.
+fn side_by_side(
+    pa: SolverParameters,
+    pb: SolverParameters,
+    rel: f64,
+    mut each: impl FnMut(usize, &PowerFlowSolution, &PowerFlowSolution),
+) -> (PowerFlowSolver, PowerFlowSolver) {
     let (x0, v) = moving_trains(16);
-    let mut a_solver = PowerFlowSolver::new(fewer);
-    let mut b_solver = PowerFlowSolver::new(more);
+    let mut a_solver = PowerFlowSolver::new(pa);
+    let mut b_solver = PowerFlowSolver::new(pb);
     let (mut a, mut b) = (PowerFlowSolution::default(), PowerFlowSolution::default());
     for step in 0..40 {
         let (net, trains) = moving_trains_step(&x0, &v, step);
@@ -1132,11 +1137,21 @@ fn assert_fewer_factorisations(fewer: SolverParameters, more: SolverParameters) 
         }
         for (x, y) in a.node_voltages_v.iter().zip(&b.node_voltages_v) {
             assert!(
-                (x - y).abs() <= 1e-5 * x.abs().max(1.0),
+                (x - y).abs() <= rel * x.abs().max(1.0),
                 "step {step}: {x} vs {y}"
             );
         }
+        each(step, &a, &b);
     }
+    (a_solver, b_solver)
+}
+
+/// Runs the warm-started sequence of [`moving_trains`] with `fewer` and `more`: both
+/// reach the same solutions within the tolerance (each checked by `check_solution`),
+/// and `fewer` needs fewer factorisations. Returns the Newton steps of `fewer`
+/// (factored, chord).
+fn assert_fewer_factorisations(fewer: SolverParameters, more: SolverParameters) -> (u64, u64) {
+    let (a_solver, b_solver) = side_by_side(fewer, more, 1e-5, |_, _, _| {});
     let (factored, _) = a_solver.newton_steps();
     let (more_factored, _) = b_solver.newton_steps();
     assert!(
@@ -1189,30 +1204,10 @@ fn residual_from_the_step_agrees_with_direct_evaluation() {
         implicit_residual: false,
         ..SolverParameters::default()
     };
-    let mut from_step = PowerFlowSolver::new(SolverParameters::default());
-    let mut evaluated = PowerFlowSolver::new(direct);
-    let (mut a, mut b) = (PowerFlowSolution::default(), PowerFlowSolution::default());
-    let (x0, v) = moving_trains(16);
-    for step in 0..40 {
-        let (net, trains) = moving_trains_step(&x0, &v, step);
-        let warm_a = (step > 0).then(|| a.node_voltages_v.clone());
-        let warm_b = (step > 0).then(|| b.node_voltages_v.clone());
-        from_step
-            .solve_into(&net, &trains, warm_a.as_deref(), &mut a)
-            .unwrap();
-        evaluated
-            .solve_into(&net, &trains, warm_b.as_deref(), &mut b)
-            .unwrap();
-        check_solution(&net, &trains, &a, from_step.params());
-        check_solution(&net, &trains, &b, evaluated.params());
-        assert_eq!(a.iterations, b.iterations, "step {step}");
-        for (x, y) in a.node_voltages_v.iter().zip(&b.node_voltages_v) {
-            assert!(
-                (x - y).abs() <= 1e-9 * x.abs().max(1.0),
-                "step {step}: {x} vs {y}"
-            );
-        }
-    }
+    let (from_step, evaluated) =
+        side_by_side(SolverParameters::default(), direct, 1e-9, |step, a, b| {
+            assert_eq!(a.iterations, b.iterations, "step {step}");
+        });
     assert_eq!(from_step.newton_steps(), evaluated.newton_steps());
 }
 
