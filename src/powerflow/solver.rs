@@ -664,8 +664,7 @@ impl Problem<'_> {
         let n = self.net.node_count;
         e.f.resize(n, 0.0);
         let f = &mut e.f[..n];
-        let full = alpha == 1.0;
-        if full {
+        if alpha == 1.0 {
             f.fill(0.0);
         } else {
             for (t, &c) in f.iter_mut().zip(&cur.f[..n]) {
