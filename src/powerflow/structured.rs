@@ -1520,41 +1520,47 @@ fn env_eliminate_any(
     Ok(inv)
 }
 
-/// `s - sum v[i] x[i]` for exactly `W` terms, `x[0]` last: it is the unknown solved
-/// just before, so the other terms are summed while it is computed and only one
-/// product and subtraction per step lie on the serial chain of the substitution (in
-/// order, each step waited for the previous one's whole sum: the reference day's
-/// backward substitutions took half as long again).
+/// `s - sum v[i] x[i]` for exactly `W` terms, `x[0]` last, with `x[0]` passed in a
+/// register (`x0`) rather than read from `x`: it is the unknown solved just before, so
+/// the other terms are summed while it is computed and only one product and
+/// subtraction per step lie on the serial chain of the substitution (in order, each
+/// step waited for the previous one's whole sum: the reference day's backward
+/// substitutions took half as long again), and no store-to-load round trip through
+/// memory either (`results/bench/2026-12-15-perf11.md`).
 #[inline(always)]
-fn env_dot_sub<const W: usize>(mut s: f64, v: &[f64], x: &[f64]) -> f64 {
+fn env_dot_sub<const W: usize>(mut s: f64, v: &[f64], x: &[f64], x0: f64) -> f64 {
     let (v, x): (&[f64; W], &[f64; W]) = (v.try_into().unwrap(), x[..W].try_into().unwrap());
-    for i in (0..W).rev() {
+    for i in (1..W).rev() {
         s -= v[i] * x[i];
     }
-    s
+    s - v[0] * x0
 }
 
 /// Backward substitution of the scalar steps on the envelope (`b` in step order) with
 /// the lower factor: `x_k = b_k / d_k - sum_j l_kj x_j` (LDL^T: `l = u / d`), so that
 /// the division is off the serial chain too.
 fn env_backward(row: &[u32], lower: &[f64], inv_piv: &[f64], b: &mut [f64]) {
+    // The unknown solved in the previous step (`x_{k+1}`); the last row has no
+    // neighbours, so its initial value is never read.
+    let mut next = 0.0;
     for k in (0..inv_piv.len()).rev() {
         let (r0, r1) = (row[k] as usize, row[k + 1] as usize);
         let l = &lower[r0 + 1..r1];
         let (s, x) = b[k..].split_first_mut().unwrap();
         let (y, x) = (*s * inv_piv[k], &*x);
-        *s = match l.len() {
+        next = match l.len() {
             0 => y,
-            1 => env_dot_sub::<1>(y, l, x),
-            2 => env_dot_sub::<2>(y, l, x),
-            3 => env_dot_sub::<3>(y, l, x),
-            4 => env_dot_sub::<4>(y, l, x),
-            5 => env_dot_sub::<5>(y, l, x),
-            6 => env_dot_sub::<6>(y, l, x),
-            7 => env_dot_sub::<7>(y, l, x),
-            8 => env_dot_sub::<8>(y, l, x),
+            1 => env_dot_sub::<1>(y, l, x, next),
+            2 => env_dot_sub::<2>(y, l, x, next),
+            3 => env_dot_sub::<3>(y, l, x, next),
+            4 => env_dot_sub::<4>(y, l, x, next),
+            5 => env_dot_sub::<5>(y, l, x, next),
+            6 => env_dot_sub::<6>(y, l, x, next),
+            7 => env_dot_sub::<7>(y, l, x, next),
+            8 => env_dot_sub::<8>(y, l, x, next),
             _ => l.iter().zip(x).rev().fold(y, |s, (l, x)| s - l * x),
         };
+        *s = next;
     }
 }
 
@@ -1576,12 +1582,17 @@ fn solve_factored_env(
     for (y, &v) in eb.iter_mut().zip(an.var) {
         *y = b[v as usize];
     }
+    // Each step's value comes from the step before in a register (its last update),
+    // not through a store and a reload (see `env_dot_sub`).
+    let mut next = eb.first().copied().unwrap_or(0.0);
     for k in 0..inv_piv.len() {
         let (r0, r1) = (row[k] as usize, row[k + 1] as usize);
         let l = &lower[r0 + 1..r1];
-        let (&mut y, x) = eb[k..].split_first_mut().unwrap();
-        match l.len() {
-            0 => {}
+        let (yk, x) = eb[k..].split_first_mut().unwrap();
+        let y = next;
+        *yk = y;
+        next = match l.len() {
+            0 => x.first().copied().unwrap_or(0.0),
             1 => env_axpy::<1>(y, l, x),
             2 => env_axpy::<2>(y, l, x),
             3 => env_axpy::<3>(y, l, x),
@@ -1591,23 +1602,26 @@ fn solve_factored_env(
             7 => env_axpy::<7>(y, l, x),
             8 => env_axpy::<8>(y, l, x),
             _ => {
-                for (x, l) in x.iter_mut().zip(l) {
+                for (x, l) in x[1..].iter_mut().zip(&l[1..]) {
                     *x -= l * y;
                 }
+                x[0] - l[0] * y
             }
-        }
+        };
     }
     env_backward_all(an, row, lower, inv_piv, eb, pf, b);
 }
 
-/// `x[i] -= l[i] y` for exactly `W` terms.
+/// `x[i] -= l[i] y` for exactly `W` terms but the first, which is returned
+/// (`x[0] - l[0] y`, the next step's value) instead of stored.
 #[inline(always)]
-fn env_axpy<const W: usize>(y: f64, l: &[f64], x: &mut [f64]) {
+fn env_axpy<const W: usize>(y: f64, l: &[f64], x: &mut [f64]) -> f64 {
     let (l, x): (&[f64; W], &mut [f64; W]) =
         (l.try_into().unwrap(), (&mut x[..W]).try_into().unwrap());
-    for i in 0..W {
+    for i in 1..W {
         x[i] -= l[i] * y;
     }
+    x[0] - l[0] * y
 }
 
 /// Backward substitution of the whole system, in reverse elimination order.
