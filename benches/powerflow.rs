@@ -12,14 +12,21 @@
 //!
 //! Series: trains on 20 km (20, 100, 400), line length at 2 trains per km (20, 100,
 //! 500, 1000, 2000 km), and the linear solvers (structured, faer sparse, dense) on 40 trains.
+//! `metro_line_32_trains` runs the reference study's own network instead (assembled by
+//! the simulation's `SupplySystem`: feeder and return cables, paralleling posts, 139
+//! junctions against the bench line's 18 on 20 km), whose junction level is most of
+//! the reference day's power flow.
 //!
 //! Run: `cargo bench --bench powerflow`.
+
+use std::path::Path;
 
 use divan::Bencher;
 use railflow::powerflow::{
     LinearSolverKind, Network, PowerFlowSolution, PowerFlowSolver, SolverParameters,
     StructuredShape, SubstationKind, TrainElectricalLimits, TrainInjection,
 };
+use railflow::supply::SupplySystem;
 
 const SUB_SPACING_KM: f64 = 2.5;
 const CONTACT_OHM_KM: f64 = 0.1;
@@ -152,6 +159,67 @@ impl Scenario {
     fn new(length_km: f64, n_trains: usize) -> Self {
         let states = trajectories(length_km, n_trains, STEPS);
         let steps: Vec<_> = states.iter().map(|s| build_step(length_km, s)).collect();
+        Self::from_steps(length_km, states, steps)
+    }
+
+    /// The reference study's network (`networks/metro_line_1500v.json`, built by the
+    /// simulation's own `SupplySystem`: 10 substations with feeder and return cables,
+    /// 18 ties, 139 junctions) with `n_trains` spread over its four main tracks, moving
+    /// and drawing as on the bench line (no `*_with_build` variant).
+    fn metro(n_trains: usize) -> Self {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("networks/metro_line_1500v.json");
+        let net: railflow::model::Network = railflow::input::load_file(&path).expect("network");
+        let mut sys = SupplySystem::new(&net, &[]).expect("supply");
+        let limits = railflow::supply::train_limits(&Default::default(), sys.nominal_voltage_v);
+        let tracks: Vec<(usize, f64, f64)> = ["UP1", "UP2", "DN1", "DN2"]
+            .iter()
+            .map(|id| {
+                let k = net.tracks.iter().position(|t| t.id == *id).expect("track");
+                (k, net.tracks[k].start_m, net.tracks[k].end_m)
+            })
+            .collect();
+        let mut g = Rng(0x5EED_3E70 ^ (n_trains as u64) << 20);
+        let movers: Vec<(usize, f64, f64, f64, f64)> = (0..n_trains)
+            .map(|k| {
+                let (_, a, b) = tracks[k % tracks.len()];
+                let omega = 2.0 * std::f64::consts::PI / g.range(60.0, 200.0);
+                (
+                    k % tracks.len(),
+                    g.range(a, b),
+                    g.range(10.0, 30.0),
+                    omega,
+                    g.range(0.0, 6.3),
+                )
+            })
+            .collect();
+        let mut ws = sys.workspace();
+        let steps = (0..STEPS)
+            .map(|step| {
+                let t = step as f64;
+                let trains: Vec<railflow::supply::TrainAt> = movers
+                    .iter()
+                    .map(|&(i, x0, v, omega, phi)| {
+                        let (track, a, b) = tracks[i];
+                        railflow::supply::TrainAt {
+                            track,
+                            chainage_m: a + (x0 - a + v * t).rem_euclid(b - a),
+                            requested_power_w: 0.5e6 + 3.5e6 * (omega * t + phi).sin(),
+                            limits,
+                        }
+                    })
+                    .collect();
+                sys.assemble(&trains, &mut ws).expect("assemble");
+                (ws.net.clone(), ws.injections.clone())
+            })
+            .collect();
+        Self::from_steps(24.2, Vec::new(), steps)
+    }
+
+    fn from_steps(
+        length_km: f64,
+        states: Vec<Vec<TrainAt>>,
+        steps: Vec<(Network, Vec<TrainInjection>)>,
+    ) -> Self {
         let mut solver = PowerFlowSolver::new(SolverParameters::default());
         let mut solutions: Vec<PowerFlowSolution> = Vec::with_capacity(STEPS);
         for (net, trains) in &steps {
@@ -200,7 +268,15 @@ fn timestep_with(
     with_build: bool,
     kind: LinearSolverKind,
 ) {
-    let sc = Scenario::new(length_km, n_trains);
+    time_steps(
+        bencher,
+        &Scenario::new(length_km, n_trains),
+        with_build,
+        kind,
+    );
+}
+
+fn time_steps(bencher: Bencher, sc: &Scenario, with_build: bool, kind: LinearSolverKind) {
     let mut solver = PowerFlowSolver::new(SolverParameters {
         linear_solver: kind,
         ..Default::default()
@@ -252,6 +328,17 @@ fn line_100km_200_trains(bencher: Bencher) {
 }
 
 /// Scaling with the number of trains on the 20 km line.
+/// The reference study's network with 32 trains, about its peak-hour occupancy.
+#[divan::bench]
+fn metro_line_32_trains(bencher: Bencher) {
+    time_steps(
+        bencher,
+        &Scenario::metro(32),
+        false,
+        LinearSolverKind::default(),
+    );
+}
+
 #[divan::bench(args = [20, 100, 400])]
 fn scaling_20km(bencher: Bencher, n_trains: usize) {
     timestep(bencher, 20.0, n_trains, false);
@@ -277,7 +364,7 @@ fn solver_20km_40_trains(bencher: Bencher, solver: &str) {
 }
 
 fn main() {
-    for (l, n) in [
+    let lines = [
         (20.0, 20),
         (20.0, 40),
         (20.0, 100),
@@ -286,12 +373,16 @@ fn main() {
         (500.0, 1000),
         (1000.0, 2000),
         (2000.0, 4000),
-    ] {
-        let sc = Scenario::new(l, n);
+    ];
+    let scenarios = lines
+        .iter()
+        .map(|&(l, n)| (format!("{l} km, {n} trains"), Scenario::new(l, n)))
+        .chain([("metro line, 32 trains".to_string(), Scenario::metro(32))]);
+    for (label, sc) in scenarios {
         let (it, tot, collapse) = sc.stats();
         let s = &sc.solutions[STEPS - 1];
         eprintln!(
-            "{l} km, {n} trains: {} nodes, {:?} LU, mean Newton iterations {it:.2} \
+            "{label}: {} nodes, {:?} LU, mean Newton iterations {it:.2} \
              (all attempts {tot:.2}; per step {:.2} factorisations, {:.2} chord steps), \
              collapse steps {collapse}/{STEPS}, \
              pattern analyses {}/{STEPS}, pivoting fallbacks {}, ladder unknowns {}, \
