@@ -192,6 +192,9 @@ pub struct ElectricalSupply {
     warm: Vec<f64>,
     /// Last pantograph and rail voltage of each service (NaN when not on the line).
     last_train_v: Vec<(f64, f64)>,
+    /// The services `last_train_v` holds voltages of (the others are NaN): only those
+    /// are reset at the next step, not every service of the day.
+    last_services: Vec<usize>,
     have_warm: bool,
     /// Keep train samples every this many steps (0: none).
     sample_every: u64,
@@ -248,6 +251,7 @@ impl ElectricalSupply {
             trains_at: Vec::new(),
             warm: Vec::new(),
             last_train_v: vec![(f64::NAN, f64::NAN); services],
+            last_services: Vec::new(),
             have_warm: false,
             sample_every: 0,
             traced: vec![false; services],
@@ -414,14 +418,16 @@ impl PowerSupply for ElectricalSupply {
         self.warm.clear();
         self.warm.extend_from_slice(&sol.node_voltages_v[..base]);
         self.have_warm = true;
-        for v in &mut self.last_train_v {
-            *v = (f64::NAN, f64::NAN);
+        for &s in &self.last_services {
+            self.last_train_v[s] = (f64::NAN, f64::NAN);
         }
+        self.last_services.clear();
         for (k, d) in demands.iter().enumerate() {
             self.last_train_v[d.service] = (
                 sol.node_voltages_v[base + 2 * k],
                 sol.node_voltages_v[base + 2 * k + 1],
             );
+            self.last_services.push(d.service);
         }
         delivered_w.clear();
         delivered_w.extend(sol.trains.iter().map(|r| r.delivered_power_w));
