@@ -1408,25 +1408,32 @@ fn factor_solve_env(
     for (y, &v) in eb.iter_mut().zip(an.var) {
         *y = b[v as usize];
     }
+    // The next step's diagonal and right-hand side come from the step before in
+    // registers (see `Carry`).
+    let mut carry = Carry {
+        diag: row.first().map_or(0.0, |&r| env[r as usize]),
+        b: eb.first().copied().unwrap_or(0.0),
+    };
     for k in 0..steps {
         let st = EnvStep {
             k,
             r0: row[k] as usize,
             r1: row[k + 1] as usize,
         };
+        let c = &mut carry;
         fa.inv_piv[k] = match st.r1 - st.r0 - 1 {
-            0 => env_eliminate::<0>(&st, row, leak, env, lower, eb),
-            1 => env_eliminate::<1>(&st, row, leak, env, lower, eb),
-            2 => env_eliminate::<2>(&st, row, leak, env, lower, eb),
-            3 => env_eliminate::<3>(&st, row, leak, env, lower, eb),
-            4 => env_eliminate::<4>(&st, row, leak, env, lower, eb),
-            5 => env_eliminate::<5>(&st, row, leak, env, lower, eb),
-            6 => env_eliminate::<6>(&st, row, leak, env, lower, eb),
-            7 => env_eliminate::<7>(&st, row, leak, env, lower, eb),
-            8 => env_eliminate::<8>(&st, row, leak, env, lower, eb),
-            9 => env_eliminate::<9>(&st, row, leak, env, lower, eb),
-            10 => env_eliminate::<10>(&st, row, leak, env, lower, eb),
-            _ => env_eliminate_any(&st, (row, leak), (env, lower), eb),
+            0 => env_eliminate::<0>(&st, row, leak, env, lower, eb, c),
+            1 => env_eliminate::<1>(&st, row, leak, env, lower, eb, c),
+            2 => env_eliminate::<2>(&st, row, leak, env, lower, eb, c),
+            3 => env_eliminate::<3>(&st, row, leak, env, lower, eb, c),
+            4 => env_eliminate::<4>(&st, row, leak, env, lower, eb, c),
+            5 => env_eliminate::<5>(&st, row, leak, env, lower, eb, c),
+            6 => env_eliminate::<6>(&st, row, leak, env, lower, eb, c),
+            7 => env_eliminate::<7>(&st, row, leak, env, lower, eb, c),
+            8 => env_eliminate::<8>(&st, row, leak, env, lower, eb, c),
+            9 => env_eliminate::<9>(&st, row, leak, env, lower, eb, c),
+            10 => env_eliminate::<10>(&st, row, leak, env, lower, eb, c),
+            _ => env_eliminate_any(&st, (row, leak), (env, lower), eb, c),
         }?;
     }
     env_backward_all(an, row, lower, fa.inv_piv, eb, fa.pf, b);
@@ -1460,10 +1467,20 @@ struct EnvStep {
     r1: usize,
 }
 
+/// The values an envelope step hands to the next in registers: the next pivot's
+/// diagonal (without the leakage) and right-hand side, both after this step's update.
+/// Through memory they would be stored and read back at once, on the serial chain of
+/// the elimination (`results/bench/2026-12-15-perf11.md`).
+struct Carry {
+    diag: f64,
+    b: f64,
+}
+
 /// Eliminates envelope step `st` with exactly `W` neighbours (unrolled): the pivot
 /// test, the multipliers (stored in `lower`), the forward substitution of `b` and the
 /// rank-one update of the `W` following rows (row `k + 1 + j` takes columns
-/// `k + 1 + j ..= k + W`, the start of its slice). Returns the inverse pivot.
+/// `k + 1 + j ..= k + W`, the start of its slice). The step's diagonal and right-hand
+/// side come from `carry`, which then holds the next step's. Returns the inverse pivot.
 #[inline(always)]
 fn env_eliminate<const W: usize>(
     st: &EnvStep,
@@ -1472,10 +1489,11 @@ fn env_eliminate<const W: usize>(
     env: &mut [f64],
     lower: &mut [f64],
     b: &mut [f64],
+    carry: &mut Carry,
 ) -> Result<f64, NeedPivoting> {
     let &EnvStep { k, r0, r1 } = st;
     let (head, tail) = env.split_at_mut(r1);
-    let piv = head[r0] + leak;
+    let piv = carry.diag + leak;
     let u: &[f64; W] = head[r0 + 1..r1].try_into().unwrap();
     let usum = u.iter().fold(0.0, |s, x| s + x.abs());
     let inv = pivot_inverse(piv, usum, usum)?;
@@ -1483,12 +1501,27 @@ fn env_eliminate<const W: usize>(
     let lo: &mut [f64; W] = (&mut lower[r0 + 1..r1]).try_into().unwrap();
     *lo = l;
     let (y, rest) = b[k..].split_first_mut().unwrap();
-    let bs: &mut [f64; W] = (&mut rest[..W]).try_into().unwrap();
-    for j in 0..W {
-        bs[j] -= l[j] * *y;
+    *y = carry.b;
+    let y = *y;
+    if W == 0 {
+        carry.diag = tail.first().copied().unwrap_or(0.0);
+        carry.b = rest.first().copied().unwrap_or(0.0);
+        return Ok(inv);
+    }
+    let bs: &mut [f64] = &mut rest[..W];
+    for j in 1..W {
+        bs[j] -= l[j] * y;
+    }
+    carry.b = bs[0] - l[0] * y;
+    // Row `k + 1` starts the tail (`at[0] == r1`); its diagonal is the next pivot's.
+    let d0 = &mut tail[..W];
+    d0[0] -= l[0] * u[0];
+    carry.diag = d0[0];
+    for c in 1..W {
+        d0[c] -= l[0] * u[c];
     }
     let at: &[u32; W] = row[k + 1..k + 1 + W].try_into().unwrap();
-    for j in 0..W {
+    for j in 1..W {
         let d = &mut tail[at[j] as usize - r1..][..W - j];
         for c in 0..W - j {
             d[c] -= l[j] * u[j + c];
@@ -1504,19 +1537,23 @@ fn env_eliminate_any(
     (row, leak): (&[u32], f64),
     lu: (&mut [f64], &mut [f64]),
     b: &mut [f64],
+    carry: &mut Carry,
 ) -> Result<f64, NeedPivoting> {
     let (head, tail) = lu.0.split_at_mut(st.r1);
     let u = &head[st.r0 + 1..];
     let usum = u.iter().fold(0.0, |s, x| s + x.abs());
-    let inv = pivot_inverse(head[st.r0] + leak, usum, usum)?;
+    let inv = pivot_inverse(carry.diag + leak, usum, usum)?;
     let l = &mut lu.1[st.r0 + 1..st.r1];
     l.iter_mut().zip(u).for_each(|(l, u)| *l = u * inv);
     let (y, rest) = b[st.k..].split_first_mut().unwrap();
+    *y = carry.b;
     rest.iter_mut().zip(&*l).for_each(|(x, l)| *x -= l * *y);
     for (j, (&at, &lj)) in row[st.k + 1..].iter().zip(&*l).enumerate() {
         let d = &mut tail[at as usize - st.r1..];
         d.iter_mut().zip(&u[j..]).for_each(|(d, u)| *d -= lj * u);
     }
+    carry.diag = tail.first().copied().unwrap_or(0.0);
+    carry.b = rest.first().copied().unwrap_or(0.0);
     Ok(inv)
 }
 
