@@ -1651,12 +1651,21 @@ fn solve_factored_env(
 
 /// `x[i] -= l[i] y` for exactly `W` terms but the first, which is returned
 /// (`x[0] - l[0] y`, the next step's value) instead of stored.
+///
+/// Each entry is read, updated and stored on its own: `black_box` (an identity, here a
+/// barrier the compiler may not move memory accesses across) keeps the compiler from
+/// pairing neighbouring entries into vector loads and stores. The next step's update
+/// starts one entry further along, so its vector loads would straddle two of this
+/// step's vector stores, which the processor's store-to-load forwarding cannot serve:
+/// on the reference network's chord solves the pairs cost 3.5 % of the whole power-flow
+/// step (`results/bench/2026-12-15-perf11.md`). The arithmetic is the same either way.
 #[inline(always)]
 fn env_axpy<const W: usize>(y: f64, l: &[f64], x: &mut [f64]) -> f64 {
     let (l, x): (&[f64; W], &mut [f64; W]) =
         (l.try_into().unwrap(), (&mut x[..W]).try_into().unwrap());
     for i in 1..W {
         x[i] -= l[i] * y;
+        std::hint::black_box(&x[i]);
     }
     x[0] - l[0] * y
 }
