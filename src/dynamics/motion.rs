@@ -267,6 +267,10 @@ pub struct TrainMotion<'a> {
     cap_cache: Cell<Option<(u64, f64)>>,
     /// Last speed limit under the train, see [`TrainMotion::speed_limit_under_train_ms`].
     limit_cache: Cell<Option<LimitCache>>,
+    /// Index of the first breakpoint beyond the train at the last
+    /// [`TrainMotion::next_breakpoint_index`]: the train only moves forward within a run,
+    /// so the search resumes there.
+    breakpoint_cursor: Cell<usize>,
 }
 
 /// A speed limit under the train and the intervals `[lo, hi)` of front and rear chainage
@@ -444,6 +448,7 @@ impl<'a> TrainMotion<'a> {
             segment_cache: Cell::new(None),
             limit_cache: Cell::new(None),
             cap_cache: Cell::new(None),
+            breakpoint_cursor: Cell::new(0),
             sorted_targets,
             onset_bound_params: onset_bound_params(params),
             mass_effective_kg: params.mass_effective_kg(),
@@ -912,12 +917,31 @@ impl<'a> TrainMotion<'a> {
         self.control = control;
     }
 
+    /// Index of the first breakpoint beyond `s` (more than 1e-9 m): the breakpoints'
+    /// `partition_point` (they are sorted), found by walking on from the last index
+    /// while the train moves forward, by a binary search otherwise. The search's
+    /// dependent loads (every probe waits for the previous one) had been the largest
+    /// single cost of a substep in the wall clock (`results/bench/2026-12-15-perf11.md`).
+    fn next_breakpoint_index(&self, s: f64) -> usize {
+        let x = s + 1e-9;
+        let bps = &self.breakpoints;
+        let mut i = self.breakpoint_cursor.get().min(bps.len());
+        if i == 0 || !(bps[i - 1] <= x) {
+            i = bps.partition_point(|&b| b <= x);
+        } else {
+            while i < bps.len() && bps[i] <= x {
+                i += 1;
+            }
+        }
+        self.breakpoint_cursor.set(i);
+        i
+    }
+
     fn events(&self) -> Events {
         let (s, v) = (self.y[0], self.y[1]);
-        // Sorted: the first one beyond s by a binary search.
         let next_breakpoint_m = self
             .breakpoints
-            .get(self.breakpoints.partition_point(|&b| b <= s + 1e-9))
+            .get(self.next_breakpoint_index(s))
             .copied()
             .unwrap_or(f64::INFINITY);
         let kink_above_ms = self
@@ -1336,6 +1360,38 @@ mod tests {
         let profile: crate::model::TrackProfile =
             serde_json::from_str(include_str!("../../networks/seed_section.json")).unwrap();
         (TrainParams::from_stock(&stock), TrackLookup::new(&profile))
+    }
+
+    #[test]
+    fn breakpoint_cursor_finds_what_the_binary_search_finds() {
+        let (params, track) = seed_emu_on_level_track();
+        let plan = DrivingPlan {
+            stop_m: 1000.0,
+            coast_from_m: None,
+            remotor_below_ms: 0.0,
+        };
+        let m = TrainMotion::new(&params, &track, 0.0, 0.0, plan);
+        let bps = m.breakpoints.clone();
+        assert!(bps.len() > 3, "{bps:?}");
+        let last = *bps.last().unwrap();
+        // Forward in small and large steps, onto and around the breakpoints themselves,
+        // then backwards and jumps (the cursor is only a hint).
+        let mut probes: Vec<f64> = (0..400).map(|i| i as f64 * (last + 50.0) / 400.0).collect();
+        probes.extend(bps.iter().flat_map(|&b| [b - 1e-9, b, b + 5e-10, b + 2e-9]));
+        probes.sort_by(f64::total_cmp);
+        probes.extend([
+            last + 1.0,
+            0.0,
+            last * 0.5,
+            -10.0,
+            last * 0.25,
+            f64::NAN,
+            3.0,
+        ]);
+        for &s in &probes {
+            let expected = bps.partition_point(|&b| b <= s + 1e-9);
+            assert_eq!(m.next_breakpoint_index(s), expected, "s = {s}");
+        }
     }
 
     #[test]
