@@ -1137,7 +1137,17 @@ impl<'a> TrainMotion<'a> {
 
     /// Forces with the tractive effort cut to the supply limit.
     fn forces_at(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
-        let mut f = self.raw_forces_at(control, seg, t, v);
+        self.forces_inline(control, seg, t, v)
+    }
+
+    /// [`TrainMotion::forces_at`], inlined into the RK4 stages
+    /// ([`TrainMotion::derivative`]): out of line, its `Forces` came back through the
+    /// stack, written field by field and read back in pairs, which store-to-load
+    /// forwarding cannot serve, on the serial chain from one stage to the next
+    /// (`results/bench/2026-12-15-perf11.md`). The other callers keep the call.
+    #[inline(always)]
+    fn forces_inline(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
+        let mut f = self.raw_forces_inline(control, seg, t, v);
         if f.traction_n > 0.0 && self.supply_limit_w.is_finite() && v > 0.0 {
             let p = self.params;
             let wheel_w =
@@ -1149,6 +1159,12 @@ impl<'a> TrainMotion<'a> {
 
     /// Forces as the driver commands them, without the supply limit.
     fn raw_forces_at(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
+        self.raw_forces_inline(control, seg, t, v)
+    }
+
+    /// [`TrainMotion::raw_forces_at`] inlined (see [`TrainMotion::forces_inline`]).
+    #[inline(always)]
+    fn raw_forces_inline(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
         let p = self.params;
         let mut f = Forces {
             running_resistance_n: p.running_resistance_n_of_weight(v, self.weight_t),
@@ -1195,7 +1211,7 @@ impl<'a> TrainMotion<'a> {
             d[8] = self.params.auxiliary_power_w;
             return d;
         }
-        let f = self.forces_at(control, seg, t, v);
+        let f = self.forces_inline(control, seg, t, v);
         let mut a = if control == Control::Hold && f.net_n().abs() < 1e-6 {
             0.0
         } else {
