@@ -708,16 +708,13 @@ impl Problem<'_> {
         // Element terminals: branches, substations, trains, converter outputs, converter
         // inputs (see `fill_topology`).
         let br_nodes = &self.two[..nb];
-        // Leakage to the reference: every node but the reference, summed in node order
-        // into the reference row (the reference's own term is 0).
+        // Leakage to the reference: every node but the reference, summed into the
+        // reference row (the reference's own term is 0).
         for (fi, &vi) in f.iter_mut().zip(v) {
             *fi = leak * vi;
         }
-        let (below, above) = f.split_at(r);
-        let leak_sum = above[1..]
-            .iter()
-            .fold(below.iter().fold(0.0, |s, &c| s + c), |s, &c| s + c);
-        f[r] = 0.0 - leak_sum;
+        f[r] = 0.0;
+        f[r] = 0.0 - sum(f);
         // Branches in order, two per loop step (measured 3 % cheaper than one).
         let mut branch = |&[a, b]: &[u32; 2], g: f64| {
             let (a, b) = (a as usize, b as usize);
@@ -835,7 +832,7 @@ impl Problem<'_> {
         let r = self.net.reference_node;
         let f = &mut e.f[..self.net.node_count];
         f[r] = 0.0;
-        f[r] = -f.iter().fold(0.0, |s, &c| s + c);
+        f[r] = -sum(f);
         self.finish(e, valid, umax);
     }
 
@@ -890,14 +887,27 @@ fn dot(x: &[f64], y: &[f64]) -> f64 {
 
 /// Sum of squares, in four independent lanes.
 fn sum_sq(x: &[f64]) -> f64 {
+    lane_sum(x, |v| v * v)
+}
+
+/// Sum, in four independent lanes (one chain of additions over every node would be
+/// the longest serial chain of a residual evaluation: `results/bench/2026-12-15-perf11.md`).
+fn sum(x: &[f64]) -> f64 {
+    lane_sum(x, |v| v)
+}
+
+/// `sum term(x_i)` in four lanes (entry `i` into lane `i mod 4` of the full chunks of
+/// four, the remainder into lane 0 first), added pairwise at the end.
+#[inline(always)]
+fn lane_sum(x: &[f64], term: impl Fn(f64) -> f64) -> f64 {
     let mut s = [0.0f64; 4];
     let chunks = x.chunks_exact(4);
     for &v in chunks.remainder() {
-        s[0] += v * v;
+        s[0] += term(v);
     }
     for c in chunks {
         for j in 0..4 {
-            s[j] += c[j] * c[j];
+            s[j] += term(c[j]);
         }
     }
     (s[0] + s[1]) + (s[2] + s[3])
