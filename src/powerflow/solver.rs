@@ -844,8 +844,8 @@ impl Problem<'_> {
         // residual over all nodes.
         let oob = umax > self.u_cap;
         let fr = std::mem::replace(&mut f[r], 0.0);
-        let mut merit = sum_sq(f);
-        let max_f = max_abs(f, 0.0).max(fr.abs());
+        let (mut merit, max_f) = sum_sq_and_max_abs(f);
+        let max_f = max_f.max(fr.abs());
         f[r] = fr;
         if !(merit.is_finite() && valid && !oob) {
             valid = false;
@@ -874,6 +874,28 @@ fn max_abs(x: &[f64], init: f64) -> f64 {
         }
     }
     m[0].max(m[1]).max(m[2].max(m[3]))
+}
+
+/// [`sum_sq`] and [`max_abs`] (from 0) in one pass, each with its own lanes and order.
+fn sum_sq_and_max_abs(x: &[f64]) -> (f64, f64) {
+    let (mut s, mut m) = ([0.0f64; 4], [0.0f64; 4]);
+    let chunks = x.chunks_exact(4);
+    for &v in chunks.remainder() {
+        s[0] += v * v;
+        let a = v.abs();
+        m[0] = if a > m[0] { a } else { m[0] };
+    }
+    for c in chunks {
+        for j in 0..4 {
+            s[j] += c[j] * c[j];
+            let a = c[j].abs();
+            m[j] = if a > m[j] { a } else { m[j] };
+        }
+    }
+    (
+        (s[0] + s[1]) + (s[2] + s[3]),
+        m[0].max(m[1]).max(m[2].max(m[3])),
+    )
 }
 
 /// Dot product, in four independent lanes.
