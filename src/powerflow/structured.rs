@@ -1494,7 +1494,10 @@ fn env_eliminate<const W: usize>(
     let &EnvStep { k, r0, r1 } = st;
     let (head, tail) = env.split_at_mut(r1);
     let piv = carry.diag + leak;
-    let u: &[f64; W] = head[r0 + 1..r1].try_into().unwrap();
+    // The row is loaded entry by entry (`black_box` as in `env_axpy`): the step before
+    // has just updated it from its diagonal, one entry before `u` starts, in pairs, and
+    // paired loads here would each straddle two of those stores.
+    let u: &[f64; W] = &std::array::from_fn(|j| *std::hint::black_box(&head[r0 + 1 + j]));
     let usum = u.iter().fold(0.0, |s, x| s + x.abs());
     let inv = pivot_inverse(piv, usum, usum)?;
     let l: [f64; W] = std::array::from_fn(|j| u[j] * inv);
