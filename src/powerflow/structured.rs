@@ -206,11 +206,28 @@ struct CachedLevel {
     env_lad: Vec<EnvLadder>,
 }
 
-/// FNV-1a over the key's words (a lookup compares whole keys only on equal hashes).
+/// FNV-1a over the key's words in four interleaved lanes, folded together with the
+/// length (a lookup compares whole keys only on equal hashes). One lane would be a
+/// chain of a multiplication per word: 20 % of an analysis on the reference network.
 fn key_hash(key: &[u32]) -> u64 {
-    key.iter().fold(0xcbf2_9ce4_8422_2325, |h, &w| {
-        (h ^ u64::from(w)).wrapping_mul(0x0100_0000_01b3)
-    })
+    const PRIME: u64 = 0x0100_0000_01b3;
+    let step = |h: u64, w: u32| (h ^ u64::from(w)).wrapping_mul(PRIME);
+    let chunks = key.chunks_exact(4);
+    let tail = chunks.remainder();
+    let mut lanes = [0xcbf2_9ce4_8422_2325u64; 4];
+    for c in chunks {
+        for (h, &w) in lanes.iter_mut().zip(c) {
+            *h = step(*h, w);
+        }
+    }
+    for (h, &w) in lanes.iter_mut().zip(tail) {
+        *h = step(*h, w);
+    }
+    lanes
+        .iter()
+        .fold(step(0xcbf2_9ce4_8422_2325, key.len() as u32), |h, &l| {
+            (h ^ l).wrapping_mul(PRIME)
+        })
 }
 
 /// Structured sparse LU: cached analysis and numeric workspaces.
@@ -2757,6 +2774,24 @@ mod tests {
             assert!(seq.var.contains(&alone), "node {alone} is a junction");
         }
         assert_eq!(seq.junction_levels_reused, 0);
+    }
+
+    /// The lanes of `key_hash` cover every word, the tail included, and the length
+    /// (trailing zeros).
+    #[test]
+    fn key_hash_sees_every_word_and_the_length() {
+        for n in 0..21u32 {
+            let key: Vec<u32> = (0..n).map(|i| i * 7 + 1).collect();
+            let h = key_hash(&key);
+            for i in 0..key.len() {
+                let mut other = key.clone();
+                other[i] ^= 1 << (i % 32);
+                assert_ne!(key_hash(&other), h, "length {n}, word {i}");
+            }
+            let mut longer = key.clone();
+            longer.push(0);
+            assert_ne!(key_hash(&longer), h, "length {n} and a zero");
+        }
     }
 
     #[test]
