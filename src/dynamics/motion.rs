@@ -261,6 +261,9 @@ pub struct TrainMotion<'a> {
     /// [`TrainParams::mass_effective_kg`] and [`TrainParams::weight_t`], fixed per train.
     mass_effective_kg: f64,
     weight_t: f64,
+    /// `1 / mass_effective_kg`: the RK4 stages multiply by it (a division there lies on
+    /// the chain from each stage's speed to the next).
+    inv_mass_effective_per_kg: f64,
     /// Last [`TrainMotion::speed_cap_ms`]: the chainage bits and the cap. It is a pure
     /// function of the chainage while the targets stay the same; the mode decision and
     /// the next substep's events ask for it at the same state.
@@ -453,6 +456,7 @@ impl<'a> TrainMotion<'a> {
             onset_bound_params: onset_bound_params(params),
             mass_effective_kg: params.mass_effective_kg(),
             weight_t: params.weight_t(),
+            inv_mass_effective_per_kg: 1.0 / params.mass_effective_kg(),
         };
         motion.decide();
         motion
@@ -1215,7 +1219,8 @@ impl<'a> TrainMotion<'a> {
         let mut a = if control == Control::Hold && f.net_n().abs() < 1e-6 {
             0.0
         } else {
-            f.net_n() / self.mass_effective_kg
+            // a = F_eff / M, M with the rotating mass (domain.md section 1).
+            f.net_n() * self.inv_mass_effective_per_kg
         };
         if v <= 0.0 && a < 0.0 {
             // A train too weak for the gradient stands on its brakes; it does not roll back.
