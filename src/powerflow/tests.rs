@@ -588,6 +588,46 @@ fn input_errors() {
     ));
 }
 
+/// `Network::validate`'s fast branch test (one branch-free fold, run every step) accepts
+/// and rejects exactly what the element-by-element checks do, at the edges of the range.
+#[test]
+fn branch_checks_reject_exactly_the_bad_resistances_and_nodes() {
+    let (net, _) = line(diode(), &[1.0]);
+    let ok = [train(2, 0, 1e6, nominal())];
+    let with_r = |r: f64| {
+        let mut n = net.clone();
+        n.branches[1].resistance_ohm = r;
+        n.validate(&ok)
+    };
+    for r in [5e-324, f64::MIN_POSITIVE, 1e-3, 1.0, f64::MAX] {
+        assert!(with_r(r).is_ok(), "R = {r:e}");
+    }
+    for r in [
+        0.0,
+        -0.0,
+        -1.0,
+        -5e-324,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NAN,
+    ] {
+        assert!(
+            matches!(with_r(r), Err(PowerFlowError::InvalidParameter { ref what, .. }) if what == "branch 1"),
+            "R = {r:e}"
+        );
+    }
+    let n = net.node_count;
+    let mut last = net.clone();
+    last.branches[1].to = n - 1;
+    assert!(last.validate(&ok).is_ok());
+    let mut past = net.clone();
+    past.branches[1].from = n;
+    assert!(matches!(
+        past.validate(&ok),
+        Err(PowerFlowError::BadNodeIndex { node, .. }) if node == n
+    ));
+}
+
 /// Random meshed network: node 0 = reference, rail nodes 1..=nr (a tree to the
 /// reference), positive nodes above (a tree plus extra mesh branches), 1-3 substations
 /// (diode or reversible), 0-7 trains between -3 and +4 MW; in 30 % of the cases an
