@@ -30,7 +30,9 @@ pub use duty::{
     RatingAssessment, SubstationRating, assess_rating, validate_duty_classes, windows_for_classes,
 };
 pub use envelope::{EnvelopeRow, VoltageEnvelope};
-pub use series::{DurationPoint, MAX_MAGNITUDE, RunStats, Series, SignedIntegral, WindowMax};
+pub use series::{
+    DurationPoint, Extremes, MAX_MAGNITUDE, RunStats, Series, SignedIntegral, WindowMax,
+};
 pub use substation::{
     CurrentDurationPoint, CurrentSummary, CurrentWindow, J_PER_KWH, PowerDurationPoint,
     PowerSummary, PowerWindow, current_duration_curve, power_duration_curve,

@@ -38,6 +38,17 @@ pub struct RunStats {
     pub rms: f64,
 }
 
+/// The largest and the smallest sample of a [`Series`] (see [`Series::extremes`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extremes {
+    /// Largest sample and the start time of its (first) step.
+    pub max: f64,
+    pub max_at_s: f64,
+    /// Smallest sample and the start time of its (first) step.
+    pub min: f64,
+    pub min_at_s: f64,
+}
+
 /// The worst trailing window of one duration: the maximum over all windows of the mean
 /// and of the RMS, in the unit of the samples.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -145,6 +156,18 @@ impl Prefix {
         ends.zip(starts)
             .enumerate()
             .map(move |(i, ((v, q), (v0, q0)))| (i + k, v.minus(*v0), q.minus(*q0)))
+    }
+}
+
+/// Every window duration must be finite and > 0.
+fn check_windows(windows_s: &[f64]) -> Result<(), MetricsError> {
+    match windows_s
+        .iter()
+        .enumerate()
+        .find(|(_, w)| !(w.is_finite() && **w > 0.0))
+    {
+        Some((index, &duration_s)) => Err(MetricsError::InvalidWindow { index, duration_s }),
+        None => Ok(()),
     }
 }
 
@@ -268,12 +291,21 @@ impl<'a> Series<'a> {
 
     /// Peak, minimum, mean and RMS over the whole run.
     pub fn stats(&self) -> RunStats {
-        let n = self.samples.len() as f64;
-        let (mut max_i, mut min_i) = (0, 0);
-        let (mut max, mut min) = (self.samples[0], self.samples[0]);
         // One pass: the two compensated sums are the same folds, term by term, as
         // separate `sum` calls would make.
         let (mut total, mut total_sq) = (Dd::default(), Dd::default());
+        for &x in self.samples {
+            total = total.add(x);
+            total_sq = total_sq.add(x * x);
+        }
+        self.stats_from_sums(total, total_sq)
+    }
+
+    /// The largest and the smallest sample with the start times of their (first)
+    /// steps: [`Series::stats`] without the sums.
+    pub fn extremes(&self) -> Extremes {
+        let (mut max_i, mut min_i) = (0, 0);
+        let (mut max, mut min) = (self.samples[0], self.samples[0]);
         for (i, &x) in self.samples.iter().enumerate() {
             if x > max {
                 (max, max_i) = (x, i);
@@ -281,9 +313,24 @@ impl<'a> Series<'a> {
             if x < min {
                 (min, min_i) = (x, i);
             }
-            total = total.add(x);
-            total_sq = total_sq.add(x * x);
         }
+        Extremes {
+            max,
+            max_at_s: self.time_s(max_i),
+            min,
+            min_at_s: self.time_s(min_i),
+        }
+    }
+
+    /// [`Series::stats`] from the compensated sums of the samples and of their squares.
+    fn stats_from_sums(&self, total: Dd, total_sq: Dd) -> RunStats {
+        let n = self.samples.len() as f64;
+        let Extremes {
+            max,
+            max_at_s,
+            min,
+            min_at_s,
+        } = self.extremes();
         // Mean and RMS of a zero-order-hold signal: (1/T) sum x_i dt = (1/n) sum x_i and
         // sqrt((1/n) sum x_i^2), the thermal-equivalent current of rectifier rating
         // practice (IEC 60146-1-1 / EN 50328; domain.md section 4).
@@ -292,9 +339,9 @@ impl<'a> Series<'a> {
         RunStats {
             duration_s: self.duration_s(),
             max,
-            max_at_s: self.time_s(max_i),
+            max_at_s,
             min,
-            min_at_s: self.time_s(min_i),
+            min_at_s,
             mean,
             rms: mean_square.max(0.0).sqrt(),
         }
@@ -329,20 +376,32 @@ impl<'a> Series<'a> {
     /// ending at the end of the run, flagged `window_longer_than_run`: the load the
     /// equipment actually carried, rather than a mean diluted by an assumed idle time.
     pub fn window_maxima(&self, windows_s: &[f64]) -> Result<Vec<WindowMax>, MetricsError> {
-        if let Some((index, &duration_s)) = windows_s
-            .iter()
-            .enumerate()
-            .find(|(_, w)| !(w.is_finite() && **w > 0.0))
-        {
-            return Err(MetricsError::InvalidWindow { index, duration_s });
-        }
-        let n = self.samples.len();
+        check_windows(windows_s)?;
+        Ok(self.window_maxima_of(&Prefix::new(self.samples), windows_s))
+    }
+
+    /// [`Series::stats`] and [`Series::window_maxima`] together, bit for bit the same:
+    /// the whole-run sums are the last prefix sums (the same folds), so the compensated
+    /// sums, a serial chain per sample, run once instead of twice.
+    pub fn stats_and_window_maxima(
+        &self,
+        windows_s: &[f64],
+    ) -> Result<(RunStats, Vec<WindowMax>), MetricsError> {
+        check_windows(windows_s)?;
         let prefix = Prefix::new(self.samples);
+        let n = self.samples.len();
+        let stats = self.stats_from_sums(prefix.values[n], prefix.squares[n]);
+        Ok((stats, self.window_maxima_of(&prefix, windows_s)))
+    }
+
+    /// [`Series::window_maxima`] on the prefix sums of the samples, valid windows.
+    fn window_maxima_of(&self, prefix: &Prefix, windows_s: &[f64]) -> Vec<WindowMax> {
+        let n = self.samples.len();
         // Whole-run mean and RMS as `stats` gives them: its compensated sums are the
         // same folds as the last prefix sums, so they are read off instead of redone.
         let whole_mean = prefix.values[n].value() / n as f64;
         let whole_rms = (prefix.squares[n].value() / n as f64).max(0.0).sqrt();
-        let out = windows_s
+        windows_s
             .iter()
             .map(|&duration_s| {
                 let k = self.window_samples(duration_s);
@@ -361,7 +420,7 @@ impl<'a> Series<'a> {
                 // Trailing-window mean (1/k) sum_{i=j-k}^{j-1} x_i and RMS
                 // sqrt((1/k) sum x_i^2) for every window end j (domain.md section 4 rating
                 // practice: the maximum of each window's RMS current / mean power).
-                let p = &prefix;
+                let p = prefix;
                 let (best_mean, best_mean_j) =
                     max_window(&p.values, &p.values_hi, k, p.values_bound);
                 let (best_ms, best_ms_j) =
@@ -376,8 +435,7 @@ impl<'a> Series<'a> {
                     max_rms_end_s: self.time_s(best_ms_j),
                 }
             })
-            .collect();
-        Ok(out)
+            .collect()
     }
 
     /// Duration curve: the samples sorted in descending order, read at `points` evenly
@@ -661,6 +719,29 @@ mod tests {
         for x in &cases {
             screened_equals_direct(x);
         }
+    }
+
+    /// One shared prefix gives the same statistics and window maxima, bit for bit, as
+    /// the separate calls; `extremes` gives the same peak and trough as `stats`.
+    #[test]
+    fn stats_and_window_maxima_equal_the_separate_calls() {
+        let x: Vec<f64> = (0..3000)
+            .map(|i| {
+                let t = i as f64;
+                1e3 * (0.37 * t).sin() + 0.1 * t + if i % 211 == 0 { 4e3 } else { 0.0 }
+            })
+            .collect();
+        let s = Series::new(18_000.0, 1.0, &x).unwrap();
+        let windows = [1.0, 60.0, 900.0, 3600.0];
+        let (stats, maxima) = s.stats_and_window_maxima(&windows).unwrap();
+        assert_eq!(stats, s.stats());
+        assert_eq!(maxima, s.window_maxima(&windows).unwrap());
+        let e = s.extremes();
+        assert_eq!(
+            (e.max, e.max_at_s, e.min, e.min_at_s),
+            (stats.max, stats.max_at_s, stats.min, stats.min_at_s)
+        );
+        assert!(s.stats_and_window_maxima(&[60.0, -1.0]).is_err());
     }
 
     proptest::proptest! {

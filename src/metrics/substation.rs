@@ -93,10 +93,9 @@ impl PowerSummary {
     /// Summary of the power series `power_w` (W) with the worst trailing mean power for
     /// each duration in `windows_s` (see [`Series::window_maxima`]).
     pub fn from_series(power_w: &Series, windows_s: &[f64]) -> Result<Self, MetricsError> {
-        let st = power_w.stats();
+        let (st, windows) = power_w.stats_and_window_maxima(windows_s)?;
         let e = power_w.signed_integral();
-        let windows = power_w
-            .window_maxima(windows_s)?
+        let windows = windows
             .into_iter()
             .map(|w| PowerWindow {
                 duration_s: w.duration_s,
@@ -132,9 +131,8 @@ impl CurrentSummary {
     /// Summary of the current series `current_a` (A) with the worst trailing RMS and mean
     /// current for each duration in `windows_s` (see [`Series::window_maxima`]).
     pub fn from_series(current_a: &Series, windows_s: &[f64]) -> Result<Self, MetricsError> {
-        let st = current_a.stats();
-        let windows = current_a
-            .window_maxima(windows_s)?
+        let (st, windows) = current_a.stats_and_window_maxima(windows_s)?;
+        let windows = windows
             .into_iter()
             .map(|w| CurrentWindow {
                 duration_s: w.duration_s,

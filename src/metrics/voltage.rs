@@ -151,14 +151,14 @@ impl VoltageCompliance {
         }
         let x = voltage_v.samples();
         let dt = voltage_v.dt_s();
-        let st = voltage_v.stats();
+        let st = voltage_v.extremes();
         let time = |pred: &dyn Fn(f64) -> bool| x.iter().filter(|&&u| pred(u)).count() as f64 * dt;
         let (above1, above1_end) = longest_run(x, |u| u > limits.umax1_v);
         let (above2, _) = longest_run(x, |u| u > limits.umax2_v);
         let longest_above_umax1_s = above1 as f64 * dt;
         Ok(VoltageCompliance {
             limits: limits.clone(),
-            duration_s: st.duration_s,
+            duration_s: voltage_v.duration_s(),
             min_voltage_v: st.min,
             min_voltage_at_s: st.min_at_s,
             max_voltage_v: st.max,
