@@ -4,7 +4,9 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::{ReportError, write_atomic};
+use std::io::{self, BufWriter};
+
+use super::{ReportError, write_atomic, write_atomic_with};
 
 /// Serializes `rows` to CSV bytes; the header comes from the first row's field names.
 ///
@@ -20,12 +22,34 @@ pub fn rows_to_csv<R: Serialize>(
         .map_err(|e| ReportError::Csv(::csv::Error::from(e.into_error())))
 }
 
-/// Writes `rows` as a CSV file at `path`, atomically (see [`rows_to_csv`]).
+/// Writes `rows` as a CSV file at `path`, atomically; the bytes are those of
+/// [`rows_to_csv`], serialized straight into the temporary file through a buffer (a day's
+/// train samples are some 10 MB: no copy of them is built in memory).
 pub fn write_csv_atomic<R: Serialize>(
     path: &Path,
     rows: impl IntoIterator<Item = R>,
 ) -> Result<(), ReportError> {
-    write_atomic(path, &rows_to_csv(rows)?)
+    // A serialization error (not an I/O one) is kept aside and reported as such.
+    let mut csv_error = None;
+    let written = write_atomic_with(path, |file| {
+        let mut w = ::csv::Writer::from_writer(BufWriter::with_capacity(1 << 16, file));
+        for row in rows {
+            if let Err(e) = w.serialize(row) {
+                let message = e.to_string();
+                if !e.is_io_error() {
+                    csv_error = Some(e);
+                } else if let ::csv::ErrorKind::Io(io) = e.into_kind() {
+                    return Err(io);
+                }
+                return Err(io::Error::other(message));
+            }
+        }
+        w.flush()
+    });
+    match csv_error {
+        Some(e) => Err(ReportError::Csv(e)),
+        None => written,
+    }
 }
 
 /// One named column of a column-oriented table.
@@ -124,6 +148,32 @@ mod tests {
             .collect::<Result<_, _>>()
             .unwrap();
         assert_eq!(back, rows());
+    }
+
+    /// The streamed file holds exactly `rows_to_csv`'s bytes, also past the buffer size;
+    /// a row that cannot be serialized is a CSV error and leaves no file behind.
+    #[test]
+    fn streamed_file_is_rows_to_csv() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("many.csv");
+        let many: Vec<Row> = (0..5000).flat_map(|_| rows()).collect();
+        write_csv_atomic(&path, &many).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), rows_to_csv(&many).unwrap());
+
+        #[derive(Serialize)]
+        struct Nested {
+            inner: std::collections::BTreeMap<String, f64>,
+        }
+        let bad = tmp.path().join("bad.csv");
+        let rows = [Nested {
+            inner: [("a".to_string(), 1.0)].into(),
+        }];
+        assert!(matches!(
+            write_csv_atomic(&bad, rows),
+            Err(ReportError::Csv(_))
+        ));
+        let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
+        assert_eq!(left.len(), 1, "only many.csv remains");
     }
 
     #[test]
