@@ -247,8 +247,33 @@ fn summarise(study: &Study, settings: &TrafficSettings, r: &TrafficResult) -> St
 
 /// `HH:MM:SS` of seconds after midnight (hours may pass 24).
 pub fn clock(t_s: f64) -> String {
-    let t = t_s.round() as i64;
-    format!("{:02}:{:02}:{:02}", t / 3600, t / 60 % 60, t % 60)
+    Clock(t_s).to_string()
+}
+
+/// [`clock`] as a value that serializes without an allocation (a CSV cell per row).
+#[derive(Debug, Clone, Copy)]
+struct Clock(f64);
+
+impl std::fmt::Display for Clock {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let t = self.0.round() as i64;
+        write!(f, "{:02}:{:02}:{:02}", t / 3600, t / 60 % 60, t % 60)
+    }
+}
+
+impl Serialize for Clock {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use std::io::Write;
+        // Three `i64` fields and two colons: at most 3 * 20 + 2 bytes.
+        let mut buf = [0u8; 64];
+        let mut cursor = std::io::Cursor::new(&mut buf[..]);
+        let len = write!(cursor, "{self}").map(|()| cursor.position() as usize);
+        // Digits, signs and colons: always UTF-8, and always fits.
+        match len.ok().and_then(|n| std::str::from_utf8(&buf[..n]).ok()) {
+            Some(text) => serializer.serialize_str(text),
+            None => serializer.collect_str(self),
+        }
+    }
 }
 
 #[derive(Serialize)]
@@ -279,7 +304,7 @@ struct ConflictRow<'a> {
 
 #[derive(Serialize)]
 struct TrajectoryRow<'a> {
-    time: String,
+    time: Clock,
     time_s: f64,
     service: &'a str,
     track: &'a str,
@@ -352,7 +377,7 @@ fn write_traffic_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, Rep
     report::write_csv_atomic(&out("conflicts.csv"), conflicts)?;
     if !r.trajectory.is_empty() {
         let rows = r.trajectory.iter().map(|t| TrajectoryRow {
-            time: clock(t.time_s),
+            time: Clock(t.time_s),
             time_s: t.time_s,
             service: &t.service,
             track: &t.track,
@@ -452,4 +477,38 @@ pub fn format_study_summary(s: &StudySummary) -> String {
         out.push_str(&crate::study::electrical::format_electrical_summary(e));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `Clock` cell holds `clock`'s text, for times past midnight, negative ones and
+    /// the extremes of the rounding.
+    #[test]
+    fn clock_cells_are_clock_text() {
+        #[derive(Serialize)]
+        struct Row {
+            time: Clock,
+        }
+        for t in [
+            0.0,
+            59.5,
+            3599.4,
+            86_400.0,
+            90_061.0,
+            -61.0,
+            1e15,
+            -1e18,
+            f64::MAX,
+        ] {
+            let csv = report::rows_to_csv([Row { time: Clock(t) }]).unwrap();
+            assert_eq!(
+                String::from_utf8(csv).unwrap(),
+                format!("time\n{}\n", clock(t)),
+                "t = {t}"
+            );
+        }
+        assert_eq!(clock(90_061.0), "25:01:01");
+    }
 }
