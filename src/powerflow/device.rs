@@ -399,20 +399,31 @@ impl TrainModel {
     pub fn dead_zone_cap(&self, u: f64, du: f64, alpha: f64, tol_rel: f64) -> f64 {
         const LAND: f64 = 1.0 - 1e-4;
         let l = &self.limits;
-        if self.p < 0.0 && l.has_regen_curtailment() && du > 0.0 {
-            let ue = l.regen_curtail_end_v;
-            let eps = tol_rel * (ue - l.regen_curtail_start_v);
-            if u < ue - eps && u + alpha * du > ue {
-                return LAND * (ue - u) / du;
-            }
-        } else if self.p > 0.0 && l.has_traction_derating() && du < 0.0 {
-            let uz = l.traction_zero_v;
-            let eps = tol_rel * (l.traction_full_v - uz);
-            if u > uz + eps && u + alpha * du < uz {
-                return LAND * (u - uz) / -du;
-            }
+        // Both tests in full, combined without branches: the step's direction at each
+        // train is as good as random, and branching on it mispredicted about every other
+        // train (a quarter of the Newton loop's own time at 200 trains). Only the rare
+        // crossing branches.
+        let ue = l.regen_curtail_end_v;
+        let eps_regen = tol_rel * (ue - l.regen_curtail_start_v);
+        let regen_crosses = (self.p < 0.0)
+            & l.has_regen_curtailment()
+            & (du > 0.0)
+            & (u < ue - eps_regen)
+            & (u + alpha * du > ue);
+        let uz = l.traction_zero_v;
+        let eps_traction = tol_rel * (l.traction_full_v - uz);
+        let traction_crosses = (self.p > 0.0)
+            & l.has_traction_derating()
+            & (du < 0.0)
+            & (u > uz + eps_traction)
+            & (u + alpha * du < uz);
+        if regen_crosses {
+            LAND * (ue - u) / du
+        } else if traction_crosses {
+            LAND * (u - uz) / -du
+        } else {
+            alpha
         }
-        alpha
     }
 
     /// Power the train wanted but the network did not take (curtailed regeneration,
@@ -542,6 +553,60 @@ mod tests {
         assert_eq!(p.piece, Piece::SubAtLimit);
         let pdc = (2000.0 - p.i * 0.03) * p.i;
         assert!((pdc * 0.95 - 2e6).abs() < 1e-6);
+    }
+
+    /// The branch-free `dead_zone_cap` gives exactly what the form that branches on the
+    /// step's direction first gives, on a grid around both kinks, both directions and
+    /// step fractions, for trains with and without derating and curtailment.
+    #[test]
+    fn dead_zone_cap_equals_the_branching_form() {
+        fn branching(t: &TrainModel, u: f64, du: f64, alpha: f64, tol_rel: f64) -> f64 {
+            const LAND: f64 = 1.0 - 1e-4;
+            let l = &t.limits;
+            if t.p < 0.0 && l.has_regen_curtailment() && du > 0.0 {
+                let ue = l.regen_curtail_end_v;
+                let eps = tol_rel * (ue - l.regen_curtail_start_v);
+                if u < ue - eps && u + alpha * du > ue {
+                    return LAND * (ue - u) / du;
+                }
+            } else if t.p > 0.0 && l.has_traction_derating() && du < 0.0 {
+                let uz = l.traction_zero_v;
+                let eps = tol_rel * (l.traction_full_v - uz);
+                if u > uz + eps && u + alpha * du < uz {
+                    return LAND * (u - uz) / -du;
+                }
+            }
+            alpha
+        }
+        let flat = TrainElectricalLimits {
+            traction_full_v: 0.0,
+            regen_curtail_start_v: f64::INFINITY,
+            ..lim()
+        };
+        let (uz, ue) = (lim().traction_zero_v, lim().regen_curtail_end_v);
+        let mut crossings = [0; 2];
+        for limits in [lim(), flat] {
+            for p in [3e6, 0.0, -2e6] {
+                let t = TrainModel { p, limits };
+                for kink in [uz, ue] {
+                    for du in [-400.0, -30.0, -1e-3, 0.0, 1e-3, 30.0, 400.0] {
+                        for off in [-200.0, -10.0, -1e-2, 0.0, 1e-2, 10.0, 200.0] {
+                            for alpha in [1.0, 0.5, 1.0 / 1024.0] {
+                                let (u, tol) = (kink + off, 1e-3);
+                                let got = t.dead_zone_cap(u, du, alpha, tol);
+                                let want = branching(&t, u, du, alpha, tol);
+                                assert_eq!(got.to_bits(), want.to_bits(), "{p} {u} {du} {alpha}");
+                                if got != alpha {
+                                    crossings[usize::from(p > 0.0)] += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // Regenerating trains meet the curtailment end, motoring ones the derating zero.
+        assert!(crossings[0] > 0 && crossings[1] > 0, "{crossings:?}");
     }
 
     /// `eval` selects a piece and applies its formula inline (it is the residual's hot
