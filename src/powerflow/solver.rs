@@ -58,7 +58,7 @@
 use super::PowerFlowError;
 use super::device::{ConvModel, Piece, Point, SubModel, TrainModel};
 use super::linear::{DenseLu, LinearSolverKind, NO_SLOT, Singular, SparseLu};
-use super::network::{Network, SubstationKind, TrainInjection};
+use super::network::{Branch, Network, SubstationKind, TrainInjection};
 use super::solution::{
     ConverterResult, ConverterState, PowerBalance, PowerFlowSolution, SubstationResult,
     SubstationState, TrainResult, TrainState,
@@ -900,9 +900,19 @@ fn sum_sq_and_max_abs(x: &[f64]) -> (f64, f64) {
 
 /// Dot product, in four independent lanes.
 fn dot(x: &[f64], y: &[f64]) -> f64 {
+    // Entry `k` into lane `k mod 4`, in order; by chunks, so that the lanes stay in
+    // registers (indexed by `k & 3` they went through the stack).
+    let n = x.len().min(y.len());
+    let (x, y) = (&x[..n], &y[..n]);
     let mut s = [0.0f64; 4];
-    for (k, (a, b)) in x.iter().zip(y).enumerate() {
-        s[k & 3] += a * b;
+    for (a, b) in x.chunks_exact(4).zip(y.chunks_exact(4)) {
+        for j in 0..4 {
+            s[j] += a[j] * b[j];
+        }
+    }
+    let tail = n - n % 4;
+    for (j, (a, b)) in x[tail..].iter().zip(&y[tail..]).enumerate() {
+        s[j] += a * b;
     }
     (s[0] + s[1]) + (s[2] + s[3])
 }
@@ -1841,21 +1851,33 @@ impl PowerFlowSolver {
                 max_kcl_residual_a: e.max_f,
             });
         }
-        // Sums in four lanes (no long chain of dependent additions).
+        // The losses in four lanes (no long chain of dependent additions), branch `k`
+        // into lane `k mod 4`; by chunks of four, so that the lanes stay in registers.
         let mut closs = [0.0f64; 4];
+        let nb = net.branches.len().min(ctx.gb.len());
+        let (branches, gb) = (&net.branches[..nb], &ctx.gb[..nb]);
         sc.branch_currents_a.clear();
-        // `extend` over slices: one reservation, no capacity test per branch.
-        let currents = net
-            .branches
-            .iter()
-            .zip(ctx.gb)
-            .enumerate()
-            .map(|(k, (b, &g))| {
-                let dv = v[b.from] - v[b.to];
-                closs[k & 3] += dv * dv * g;
-                dv * g
-            });
-        sc.branch_currents_a.extend(currents);
+        sc.branch_currents_a.resize(nb, 0.0);
+        let branch = |lane: &mut f64, b: &Branch, g: f64, i: &mut f64| {
+            let dv = v[b.from] - v[b.to];
+            *lane += dv * dv * g;
+            *i = dv * g;
+        };
+        let currents = sc.branch_currents_a.chunks_exact_mut(4);
+        for ((b, g), i) in branches
+            .chunks_exact(4)
+            .zip(gb.chunks_exact(4))
+            .zip(currents)
+        {
+            for j in 0..4 {
+                branch(&mut closs[j], &b[j], g[j], &mut i[j]);
+            }
+        }
+        let tail = nb - nb % 4;
+        let rest = branches[tail..].iter().zip(&gb[tail..]);
+        for (j, ((b, &g), i)) in rest.zip(&mut sc.branch_currents_a[tail..]).enumerate() {
+            branch(&mut closs[j], b, g, i);
+        }
         let conductor_loss_w = (closs[0] + closs[1]) + (closs[2] + closs[3]);
         let r = net.reference_node;
         let vr = v.get(r).copied().unwrap_or(0.0);
