@@ -4,7 +4,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use std::io::{self, BufWriter};
+use std::io::{self, BufWriter, Write};
 
 use super::{ReportError, write_atomic, write_atomic_with};
 
@@ -14,12 +14,20 @@ use super::{ReportError, write_atomic, write_atomic_with};
 pub fn rows_to_csv<R: Serialize>(
     rows: impl IntoIterator<Item = R>,
 ) -> Result<Vec<u8>, ReportError> {
-    let mut w = ::csv::Writer::from_writer(Vec::new());
+    Ok(serialize_rows(Vec::new(), rows)?)
+}
+
+/// Serializes `rows` into `out` (header from the first row), flushed; returns `out`.
+fn serialize_rows<W: io::Write, R: Serialize>(
+    out: W,
+    rows: impl IntoIterator<Item = R>,
+) -> Result<W, ::csv::Error> {
+    let mut w = ::csv::Writer::from_writer(out);
     for row in rows {
         w.serialize(row)?;
     }
     w.into_inner()
-        .map_err(|e| ReportError::Csv(::csv::Error::from(e.into_error())))
+        .map_err(|e| ::csv::Error::from(e.into_error()))
 }
 
 /// Writes `rows` as a CSV file at `path`, atomically; the bytes are those of
@@ -32,19 +40,18 @@ pub fn write_csv_atomic<R: Serialize>(
     // A serialization error (not an I/O one) is kept aside and reported as such.
     let mut csv_error = None;
     let written = write_atomic_with(path, |file| {
-        let mut w = ::csv::Writer::from_writer(BufWriter::with_capacity(1 << 16, file));
-        for row in rows {
-            if let Err(e) = w.serialize(row) {
+        match serialize_rows(BufWriter::with_capacity(1 << 16, file), rows) {
+            Ok(mut buffered) => buffered.flush(),
+            Err(e) => {
                 let message = e.to_string();
                 if !e.is_io_error() {
                     csv_error = Some(e);
                 } else if let ::csv::ErrorKind::Io(io) = e.into_kind() {
                     return Err(io);
                 }
-                return Err(io::Error::other(message));
+                Err(io::Error::other(message))
             }
         }
-        w.flush()
     });
     match csv_error {
         Some(e) => Err(ReportError::Csv(e)),
