@@ -7,7 +7,7 @@
 //! kinks of the effort curves, the end of the brake build-up, and the stop itself. Between
 //! events the right-hand side is smooth, so results converge as O(h^4) in the step.
 
-use super::params::TrainParams;
+use super::params::{TrainParams, running_resistance_n};
 use super::track::TrackLookup;
 use serde::Serialize;
 use std::cell::Cell;
@@ -258,9 +258,10 @@ pub struct TrainMotion<'a> {
     sorted_targets: usize,
     /// [`onset_bound_params`] of the train.
     onset_bound_params: (f64, f64, bool),
-    /// [`TrainParams::mass_effective_kg`] and [`TrainParams::weight_t`], fixed per train.
+    /// [`TrainParams::mass_effective_kg`] and [`TrainParams::running_resistance_si`],
+    /// fixed per train.
     mass_effective_kg: f64,
-    weight_t: f64,
+    running_resistance_si: [f64; 3],
     /// `1 / mass_effective_kg`: the RK4 stages multiply by it (a division there lies on
     /// the chain from each stage's speed to the next).
     inv_mass_effective_per_kg: f64,
@@ -455,7 +456,7 @@ impl<'a> TrainMotion<'a> {
             sorted_targets,
             onset_bound_params: onset_bound_params(params),
             mass_effective_kg: params.mass_effective_kg(),
-            weight_t: params.weight_t(),
+            running_resistance_si: params.running_resistance_si(),
             inv_mass_effective_per_kg: 1.0 / params.mass_effective_kg(),
         };
         motion.decide();
@@ -1171,7 +1172,7 @@ impl<'a> TrainMotion<'a> {
     fn raw_forces_inline(&self, control: Control, seg: Segment, t: f64, v: f64) -> Forces {
         let p = self.params;
         let mut f = Forces {
-            running_resistance_n: p.running_resistance_n_of_weight(v, self.weight_t),
+            running_resistance_n: running_resistance_n(&self.running_resistance_si, v),
             curve_resistance_n: seg.curve_resistance_n,
             gradient_resistance_n: seg.gradient_resistance_n,
             ..Forces::default()

@@ -57,6 +57,13 @@ impl SpeedTable {
     }
 }
 
+/// R_run (seed paper eq. 10) in N at `v_ms` from the SI coefficients of
+/// [`TrainParams::running_resistance_si`], by Horner's rule.
+#[inline]
+pub(crate) fn running_resistance_n(r: &[f64; 3], v_ms: f64) -> f64 {
+    r[0] + v_ms * (r[1] + v_ms * r[2])
+}
+
 /// Everything the motion model needs to know about one train, in SI units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainParams {
@@ -153,16 +160,22 @@ impl TrainParams {
 
     /// R_run = (A + B V + C V^2) kgf/t x W_full (seed paper eq. 10), in N.
     pub fn running_resistance_n(&self, v_ms: f64) -> f64 {
-        self.running_resistance_n_of_weight(v_ms, self.weight_t())
+        running_resistance_n(&self.running_resistance_si(), v_ms)
     }
 
-    /// [`TrainParams::running_resistance_n`] given [`TrainParams::weight_t`] (computed
-    /// once by the caller).
-    #[inline]
-    pub(crate) fn running_resistance_n_of_weight(&self, v_ms: f64, weight_t: f64) -> f64 {
-        let v = ms_to_kmh(v_ms);
+    /// The coefficients of eq. 10 for this train in SI, `[r0, r1, r2]` in N, N s/m and
+    /// N s^2/m^2, so that `R_run = r0 + r1 v + r2 v^2` with `v` in m/s
+    /// ([`running_resistance_n`]): `V = 3.6 v` km/h and `x W_full x 9.8` N per kgf/t
+    /// folded in once, which takes a division by 3.6 off every force evaluation (on
+    /// the serial chain from one RK4 stage to the next).
+    pub(crate) fn running_resistance_si(&self) -> [f64; 3] {
+        let n_per_kgf_t = self.weight_t() * NEWTON_PER_KGF;
         let [a, b, c] = self.davis_kgf_per_t;
-        (a + b * v + c * v * v) * weight_t * NEWTON_PER_KGF
+        [
+            a * n_per_kgf_t,
+            b * KMH_PER_MS * n_per_kgf_t,
+            c * (KMH_PER_MS * KMH_PER_MS) * n_per_kgf_t,
+        ]
     }
 
     /// R_curve = 700 / r kgf/t x W_full (seed paper eq. 9), in N; zero on straight track.
@@ -296,6 +309,23 @@ pub(crate) mod tests {
         ] {
             let n = p.running_resistance_n(kmh_to_ms(kmh));
             assert!(close(n, kgf_t * 9.8, 1e-12), "{kmh} km/h: {n} N");
+        }
+    }
+
+    #[test]
+    fn running_resistance_si_coefficients_are_eq_10_in_km_h() {
+        // The SI polynomial in m/s against (A + B V + C V^2) W 9.8 with V = 3.6 v km/h,
+        // for a train of realistic weight (the seed EMU's).
+        let p = crate::dynamics::run::tests::emu();
+        let [a, b, c] = p.davis_kgf_per_t;
+        for v_ms in [0.0, 0.5, 3.0, 9.72, 19.44, 30.56, 45.0] {
+            let v_kmh = ms_to_kmh(v_ms);
+            let kgf_form = (a + b * v_kmh + c * v_kmh * v_kmh) * p.weight_t() * NEWTON_PER_KGF;
+            let si = p.running_resistance_n(v_ms);
+            assert!(
+                close(si, kgf_form, 1e-14),
+                "{v_ms} m/s: {si} against {kgf_form} N"
+            );
         }
     }
 

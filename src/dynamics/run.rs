@@ -223,7 +223,7 @@ fn latest_coast_point(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::dynamics::params::ms_to_kmh;
     use crate::model::{RollingStock, TrackProfile};
