@@ -7,8 +7,10 @@
 //! Trains run at 10-30 m/s (track 0 up, track 1 down, wrapping at the ends), their
 //! power follows 0.5 + 3.5 sin(w t + phi) MW (between -3 and +4 MW), 1-s steps.
 //! The network of each step is prepared before timing (except in the `*_with_build`
-//! bench); node numbering is stable (train k always owns the same two nodes), so the
-//! previous solution is a valid warm start.
+//! bench, which builds it in the timing, and `scaling_length_km_network_in_cache`,
+//! which copies it just before the timing, so that it is in cache as after the
+//! simulation's assembly); node numbering is stable (train k always owns the same two
+//! nodes), so the previous solution is a valid warm start.
 //!
 //! Series: trains on 20 km (20, 100, 400), line length at 2 trains per km (20, 100,
 //! 500, 1000, 2000 km), and the linear solvers (structured, faer sparse, dense) on 40 trains.
@@ -276,16 +278,16 @@ fn timestep_with(
     );
 }
 
-fn time_steps(bencher: Bencher, sc: &Scenario, with_build: bool, kind: LinearSolverKind) {
+/// A solver that has made one pass over the steps, as a long simulation's solver has:
+/// divan takes one iteration per sample on the long lines, so without it most samples
+/// would be the cold solver's first pass (its workspaces and junction-level cache
+/// growing), not the steady state.
+fn warmed_solver(sc: &Scenario, kind: LinearSolverKind) -> (PowerFlowSolver, PowerFlowSolution) {
     let mut solver = PowerFlowSolver::new(SolverParameters {
         linear_solver: kind,
         ..Default::default()
     });
     let mut out = PowerFlowSolution::default();
-    // One pass over the steps first, as a long simulation's solver has made: divan
-    // takes one iteration per sample on the long lines, so without it most samples
-    // would be the cold solver's first pass (its workspaces and junction-level cache
-    // growing), not the steady state.
     for k in 1..STEPS {
         let warm = Some(sc.solutions[k - 1].node_voltages_v.as_slice());
         let (net, trains) = &sc.steps[k];
@@ -293,6 +295,11 @@ fn time_steps(bencher: Bencher, sc: &Scenario, with_build: bool, kind: LinearSol
             .solve_into(net, trains, warm, &mut out)
             .expect("power flow");
     }
+    (solver, out)
+}
+
+fn time_steps(bencher: Bencher, sc: &Scenario, with_build: bool, kind: LinearSolverKind) {
+    let (mut solver, mut out) = warmed_solver(sc, kind);
     let mut k = 0;
     bencher.bench_local(|| {
         k = k % (STEPS - 1) + 1;
@@ -350,6 +357,30 @@ fn scaling_20km(bencher: Bencher, n_trains: usize) {
 #[divan::bench(args = [20, 100, 500, 1000, 2000])]
 fn scaling_length_km(bencher: Bencher, length_km: usize) {
     timestep(bencher, length_km as f64, 2 * length_km, false);
+}
+
+/// [`scaling_length_km`] with each step's network and trains written just before the
+/// solve, outside the timing (a copy of the prepared step), as the simulation's
+/// assembly hands them over: in cache. The other benches cycle through 64 prepared
+/// steps, and on the long lines those (64 x 0.6 MB at 2000 km) come from beyond the
+/// caches at each step, a cost the simulation does not have.
+#[divan::bench(args = [20, 100, 500, 1000, 2000])]
+fn scaling_length_km_network_in_cache(bencher: Bencher, length_km: usize) {
+    let sc = Scenario::new(length_km as f64, 2 * length_km);
+    let (mut solver, mut out) = warmed_solver(&sc, LinearSolverKind::default());
+    let mut k = 0;
+    bencher
+        .with_inputs(|| {
+            k = k % (STEPS - 1) + 1;
+            (k, sc.steps[k].clone())
+        })
+        .bench_local_refs(|(k, (net, trains))| {
+            let warm = Some(sc.solutions[*k - 1].node_voltages_v.as_slice());
+            solver
+                .solve_into(net, trains, warm, &mut out)
+                .expect("power flow");
+            divan::black_box(&out);
+        });
 }
 
 /// The linear solvers on the 40-train, 20 km step.
