@@ -213,6 +213,23 @@ struct Events {
     armed: [bool; N_EVENTS],
 }
 
+impl Events {
+    /// The event terms but the brake onset at (t, s, v), in the order of `armed`:
+    /// breakpoint, coast point, kink above, kink below, end of build-up, speed to rise
+    /// to, speed to fall to.
+    fn terms(&self, t: f64, s: f64, v: f64) -> [f64; N_EVENTS - 1] {
+        [
+            s - self.next_breakpoint_m,
+            s - self.coast_from_m,
+            v - self.kink_above_ms,
+            self.kink_below_ms - v,
+            t - self.build_up_end_s,
+            v - self.rise_to_ms,
+            self.fall_to_ms - v,
+        ]
+    }
+}
+
 const N_EVENTS: usize = 8;
 
 /// The motion of one train over one run; advance it with [`TrainMotion::advance`].
@@ -319,15 +336,25 @@ impl<'s> Hermite<'s> {
         Self { y0, f0, y1, f1, h }
     }
 
-    /// Component `i` at `tau` into the step.
-    fn at(&self, i: usize, tau: f64) -> f64 {
-        let th = tau / self.h;
+    /// Components 0 and 1 (chainage, speed) at `tau` and their derivatives in `tau`.
+    fn position_and_speed(&self, tau: f64) -> ([f64; 2], [f64; 2]) {
+        let h = self.h;
+        let th = tau / h;
         let (th2, th3) = (th * th, th * th * th);
         let h00 = 2.0 * th3 - 3.0 * th2 + 1.0;
         let h10 = th3 - 2.0 * th2 + th;
         let h01 = 3.0 * th2 - 2.0 * th3;
         let h11 = th3 - th2;
-        h00 * self.y0[i] + h10 * self.h * self.f0[i] + h01 * self.y1[i] + h11 * self.h * self.f1[i]
+        // d/dtau of the basis (times h for the derivative terms).
+        let d00 = (6.0 * th2 - 6.0 * th) / h;
+        let d10 = 3.0 * th2 - 4.0 * th + 1.0;
+        let d11 = 3.0 * th2 - 2.0 * th;
+        let value = |i: usize| {
+            h00 * self.y0[i] + h10 * h * self.f0[i] + h01 * self.y1[i] + h11 * h * self.f1[i]
+        };
+        let slope =
+            |i: usize| d00 * (self.y0[i] - self.y1[i]) + d10 * self.f0[i] + d11 * self.f1[i];
+        ([value(0), value(1)], [slope(0), slope(1)])
     }
 }
 
@@ -335,41 +362,103 @@ impl<'s> Hermite<'s> {
 /// negative at `lo` and non-negative at `hi`, down to a width of `tol`. `f` returns the
 /// function value and a payload; returns the final bracket and the payload at its upper
 /// end, where the function is non-negative.
+///
+/// Each time the same end is kept again, its value is halved (the Illinois rule; halving
+/// only on the first repeat let false position creep towards the root from one side),
+/// and a run of three or more steps on one side that has not halved the bracket it
+/// began with is cut short by a bisection. A kinked event function (the largest of two
+/// terms of very different slopes, as at a speed kink during the brake build-up) then
+/// converges like a smooth one: before, 200 iterations could end on a bracket of
+/// 0.08 s (`illinois_converges_on_a_kinked_event_function`).
 fn illinois<P>(
     mut f: impl FnMut(f64) -> (f64, P),
     (mut lo, mut g_lo): (f64, f64),
     (mut hi, (mut g_hi, mut p_hi)): (f64, (f64, P)),
     tol: f64,
 ) -> (f64, f64, P) {
-    let width = hi - lo;
+    // Steps in a row that replaced the same end (positive: `hi`, negative: `lo`), and
+    // the bracket's width when that run began.
     let mut side: i32 = 0;
+    let mut run_width = hi - lo;
     for _ in 0..200 {
         if hi - lo <= tol {
             break;
         }
         let mut mid = (lo * g_hi - hi * g_lo) / (g_hi - g_lo);
-        if !(mid > lo && mid < hi) || (hi - lo) > 0.5 * width && side.abs() > 2 {
+        let bisect = !(mid > lo && mid < hi) || side.abs() >= 3 && hi - lo > 0.5 * run_width;
+        if bisect {
             mid = 0.5 * (lo + hi);
         }
         let (g_mid, p_mid) = f(mid);
+        let width = hi - lo;
         if g_mid >= 0.0 {
-            hi = mid;
-            g_hi = g_mid;
-            p_hi = p_mid;
-            if side == 1 {
+            if side >= 1 {
                 g_lo *= 0.5;
+            } else {
+                run_width = width;
             }
-            side = if side >= 1 { side + 1 } else { 1 };
+            (hi, g_hi, p_hi) = (mid, g_mid, p_mid);
+            side = side.max(0) + 1;
         } else {
-            lo = mid;
-            g_lo = g_mid;
-            if side == -1 {
+            if side <= -1 {
                 g_hi *= 0.5;
+            } else {
+                run_width = width;
             }
-            side = if side <= -1 { side - 1 } else { -1 };
+            (lo, g_lo) = (mid, g_mid);
+            side = side.min(0) - 1;
+        }
+        if bisect {
+            side = 0;
+            run_width = hi - lo;
         }
     }
     (lo, hi, p_hi)
+}
+
+/// The root of an event function along a step's cubic interpolant, for the Newton steps
+/// on RK4 steps of [`TrainMotion::locate_event`]: `f` returns the function and its rate
+/// (NaN when unknown), negative at `lo` and non-negative at `hi`. Newton steps from the
+/// secant point while they stay inside the bracket, bisection otherwise, until a step
+/// falls below a quarter of [`HERMITE_ROOT_TOL_S`] or the bracket below it; where the
+/// rate is unknown (the brake onset leads), Illinois on the bracket. Returns the root and
+/// the rate there (NaN after Illinois).
+fn cubic_root(
+    f: impl Fn(f64) -> (f64, f64),
+    (mut lo, mut g_lo): (f64, f64),
+    (mut hi, mut g_hi): (f64, f64),
+) -> (f64, f64) {
+    let mut x = lo - g_lo * (hi - lo) / (g_hi - g_lo);
+    for _ in 0..200 {
+        if !(x > lo && x < hi) {
+            x = 0.5 * (lo + hi);
+        }
+        let (g, rate) = f(x);
+        if g >= 0.0 {
+            (hi, g_hi) = (x, g);
+        } else {
+            (lo, g_lo) = (x, g);
+        }
+        if !(rate.is_finite() && rate > 0.0) {
+            let value = |t: f64| (f(t).0, ());
+            let (lo, hi, ()) = illinois(value, (lo, g_lo), (hi, (g_hi, ())), HERMITE_ROOT_TOL_S);
+            return (0.5 * (lo + hi), f64::NAN);
+        }
+        let step = g / rate;
+        let next = x - step;
+        if next > lo && next < hi {
+            if step.abs() <= 0.25 * HERMITE_ROOT_TOL_S {
+                return (next, rate);
+            }
+            x = next;
+        } else {
+            if hi - lo <= HERMITE_ROOT_TOL_S {
+                return (0.5 * (lo + hi), rate);
+            }
+            x = 0.5 * (lo + hi);
+        }
+    }
+    (0.5 * (lo + hi), f64::NAN)
 }
 
 /// Service deceleration and build-up time for the onset bounds, and whether the bounds
@@ -1032,17 +1121,8 @@ impl<'a> TrainMotion<'a> {
     /// [`TrainMotion::brake_onset_unless_below`]).
     fn event_value(&self, e: &Events, t: f64, y: &State) -> f64 {
         let (s, v) = (y[0], y[1]);
-        let terms = [
-            s - e.next_breakpoint_m,
-            s - e.coast_from_m,
-            v - e.kink_above_ms,
-            e.kink_below_ms - v,
-            t - e.build_up_end_s,
-            v - e.rise_to_ms,
-            e.fall_to_ms - v,
-        ];
         let mut acc = f64::NEG_INFINITY;
-        for (&term, &armed) in terms.iter().zip(&e.armed) {
+        for (&term, &armed) in e.terms(t, s, v).iter().zip(&e.armed) {
             if armed {
                 acc = acc.max(term);
             }
@@ -1051,6 +1131,29 @@ impl<'a> TrainMotion<'a> {
         // is not armed.
         if e.armed[N_EVENTS - 1] {
             acc = acc.max(self.brake_onset_unless_below(s, v, acc).0);
+        }
+        acc
+    }
+
+    /// [`TrainMotion::event_value`] at chainage and speed `sv` with their rates `dsv`, and
+    /// the rate of the largest term (NaN when that is the brake onset, whose rate is not
+    /// at hand).
+    fn event_value_and_rate(&self, e: &Events, t: f64, sv: [f64; 2], dsv: [f64; 2]) -> (f64, f64) {
+        let ([s, v], [ds, dv]) = (sv, dsv);
+        // The rates of `Events::terms`, in its order.
+        let rates = [ds, ds, dv, -dv, 1.0, dv, -dv];
+        let mut acc = (f64::NEG_INFINITY, f64::NAN);
+        let terms = e.terms(t, s, v);
+        for ((&term, rate), &armed) in terms.iter().zip(rates).zip(&e.armed) {
+            if armed && term > acc.0 {
+                acc = (term, rate);
+            }
+        }
+        if e.armed[N_EVENTS - 1] {
+            let onset = self.brake_onset_unless_below(s, v, acc.0).0;
+            if onset > acc.0 {
+                acc = (onset, f64::NAN);
+            }
         }
         acc
     }
@@ -1087,20 +1190,16 @@ impl<'a> TrainMotion<'a> {
         let k_end = self.derivative(control, seg, self.time_s + h, &y_end);
         let cubic = Hermite::new(&self.y, k1, &y_end, &k_end, h);
         let g_cubic = |tau: f64| {
-            let mut y = [0.0; N_STATE];
-            (y[0], y[1]) = (cubic.at(0, tau), cubic.at(1, tau));
-            (self.event_value(e, self.time_s + tau, &y), ())
+            let (sv, dsv) = cubic.position_and_speed(tau);
+            self.event_value_and_rate(e, self.time_s + tau, sv, dsv)
         };
-        let (cubic_lo, cubic_hi, ()) = illinois(
-            g_cubic,
-            (0.0, g_start),
-            (h, (g_end, ())),
-            HERMITE_ROOT_TOL_S,
-        );
-        let mut guess = 0.5 * (cubic_lo + cubic_hi);
-        let eta = 1e-6 * h;
-        let slope = (g_cubic((guess + eta).min(h)).0 - g_cubic((guess - eta).max(0.0)).0)
-            / ((guess + eta).min(h) - (guess - eta).max(0.0));
+        let (mut guess, mut slope) = cubic_root(g_cubic, (0.0, g_start), (h, g_end));
+        if !slope.is_finite() {
+            // The brake onset leads there: its rate by a central difference.
+            let eta = 1e-6 * h;
+            let (a, b) = ((guess - eta).max(0.0), (guess + eta).min(h));
+            slope = (g_cubic(b).0 - g_cubic(a).0) / (b - a);
+        }
         let (mut lo, mut g_lo) = (0.0, g_start);
         let (mut hi, mut y_hi, mut g_hi) = (h, y_end, g_end);
         for _ in 0..NEWTON_STEPS {
@@ -1308,10 +1407,95 @@ mod tests {
             [0.0; N_STATE],
         );
         (y0[0], f0[0], y1[0], f1[0]) = (s(0.0), ds(0.0), s(h), ds(h));
+        // The speed component: a quadratic and its derivative.
+        let v = |t: f64| 3.0 - t + 0.25 * t * t;
+        let dv = |t: f64| -1.0 + 0.5 * t;
+        (y0[1], f0[1], y1[1], f1[1]) = (v(0.0), dv(0.0), v(h), dv(h));
         let cubic = Hermite::new(&y0, &f0, &y1, &f1, h);
         for tau in [0.0, 0.3, 1.0, 1.7, 2.0] {
-            assert!((cubic.at(0, tau) - s(tau)).abs() < 1e-13, "tau {tau}");
+            let ([s_at, v_at], [ds_at, dv_at]) = cubic.position_and_speed(tau);
+            assert!((s_at - s(tau)).abs() < 1e-13, "tau {tau}");
+            assert!((v_at - v(tau)).abs() < 1e-13, "tau {tau}");
+            assert!((ds_at - ds(tau)).abs() < 1e-13, "tau {tau}: rate {ds_at}");
+            assert!((dv_at - dv(tau)).abs() < 1e-13, "tau {tau}: rate {dv_at}");
         }
+    }
+
+    /// The event function met at a speed kink during a brake build-up on the reference
+    /// day (05:39, DN-1): the largest of a slowly rising term and a steep one, negative
+    /// at the start by only 1e-4. Illinois then halved the kept end's value only on its
+    /// first repeat, false position crept along the slow term and 200 iterations ended
+    /// on a bracket of 0.08 s; the event was located 0.02 s late.
+    fn kinked_event_function(t: f64) -> f64 {
+        (-9.56e-5 + 0.092 * t).max(16.6 * (t - 0.001046))
+    }
+
+    #[test]
+    fn illinois_converges_on_a_kinked_event_function() {
+        let f = |t: f64| (kinked_event_function(t), ());
+        let (lo, hi) = (0.0, 0.16066);
+        let (g_lo, g_hi) = (kinked_event_function(lo), kinked_event_function(hi));
+        // The slow term's root comes first.
+        let root = 9.56e-5 / 0.092;
+        for tol in [1e-6, 1e-10] {
+            let mut evaluations = 0;
+            let counted = |t: f64| {
+                evaluations += 1;
+                f(t)
+            };
+            let (a, b, ()) = illinois(counted, (lo, g_lo), (hi, (g_hi, ())), tol);
+            assert!(b - a <= tol, "bracket [{a}, {b}] at tolerance {tol}");
+            assert!(
+                a <= root + 1e-15 && root <= b + 1e-15,
+                "[{a}, {b}] misses {root}"
+            );
+            assert!(evaluations < 100, "{evaluations} evaluations");
+        }
+    }
+
+    #[test]
+    fn illinois_converges_on_smooth_functions_in_a_few_steps() {
+        for (f, root, most) in [
+            ((|t: f64| t * t - 0.3) as fn(f64) -> f64, 0.3f64.sqrt(), 12),
+            (|t: f64| t.exp() - 2.0, 2f64.ln(), 12),
+            (|t: f64| 16.6 * (t - 0.001046), 0.001046, 30),
+        ] {
+            let mut evaluations = 0;
+            let counted = |t: f64| {
+                evaluations += 1;
+                (f(t), ())
+            };
+            let (a, b, ()) = illinois(counted, (0.0, f(0.0)), (1.0, (f(1.0), ())), 1e-10);
+            assert!(b - a <= 1e-10 && a <= root + 1e-15 && root <= b + 1e-15);
+            assert!(
+                evaluations <= most,
+                "{evaluations} evaluations for root {root}"
+            );
+        }
+    }
+
+    #[test]
+    fn cubic_root_finds_smooth_kinked_and_rate_less_roots() {
+        // Smooth: Newton from the secant point, the rate returned.
+        let (r, rate) = cubic_root(|t: f64| (t * t - 0.3, 2.0 * t), (0.0, -0.3), (1.0, 0.7));
+        assert!((r - 0.3f64.sqrt()).abs() < 1e-9 && (rate - 2.0 * r).abs() < 1e-6);
+        // Kinked: the rate of the largest term.
+        let kinked = |t: f64| {
+            let (a, b) = (-9.56e-5 + 0.092 * t, 16.6 * (t - 0.001046));
+            if a >= b { (a, 0.092) } else { (b, 16.6) }
+        };
+        let (r, _) = cubic_root(kinked, (0.0, kinked(0.0).0), (0.16066, kinked(0.16066).0));
+        assert!(
+            (r - 9.56e-5 / 0.092).abs() < 0.5 * HERMITE_ROOT_TOL_S,
+            "root {r}"
+        );
+        // Without a rate (the brake onset leads): Illinois on the bracket, no rate.
+        let (r, rate) = cubic_root(
+            |t: f64| (kinked_event_function(t), f64::NAN),
+            (0.0, kinked_event_function(0.0)),
+            (0.16066, kinked_event_function(0.16066)),
+        );
+        assert!((r - 9.56e-5 / 0.092).abs() < HERMITE_ROOT_TOL_S && rate.is_nan());
     }
 
     /// A train on level track with no running resistance, below its base speed: constant
