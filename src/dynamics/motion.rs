@@ -413,6 +413,10 @@ fn illinois<P>(
             run_width = hi - lo;
         }
     }
+    #[cfg(test)]
+    if !(hi - lo <= tol) {
+        tests::UNCONVERGED_SEARCHES.with(|n| n.set(n.get() + 1));
+    }
     (lo, hi, p_hi)
 }
 
@@ -1419,6 +1423,47 @@ mod tests {
             assert!((ds_at - ds(tau)).abs() < 1e-13, "tau {tau}: rate {ds_at}");
             assert!((dv_at - dv(tau)).abs() < 1e-13, "tau {tau}: rate {dv_at}");
         }
+    }
+
+    thread_local! {
+        /// Illinois searches on this thread that stopped at their iteration limit with a
+        /// bracket wider than their tolerance.
+        pub(super) static UNCONVERGED_SEARCHES: std::cell::Cell<u64> =
+            const { std::cell::Cell::new(0) };
+    }
+
+    /// Whole runs of the reference EMU between the stations of both bundled profiles
+    /// (gradients, curves, a speed restriction), flat out and coasting to a supplement,
+    /// at several steps: every event search converges.
+    #[test]
+    fn event_searches_converge_over_whole_runs() {
+        let p = crate::dynamics::run::tests::emu();
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        UNCONVERGED_SEARCHES.with(|n| n.set(0));
+        let mut runs = 0;
+        for file in [
+            "networks/hilly_test_track.json",
+            "networks/seed_section.json",
+        ] {
+            let text = std::fs::read_to_string(root.join(file)).unwrap();
+            let profile: crate::model::TrackProfile = serde_json::from_str(&text).unwrap();
+            let track = TrackLookup::new(&profile);
+            for leg in profile.stations.windows(2) {
+                let (a, b) = (leg[0].chainage_m, leg[1].chainage_m);
+                for dt_s in [1.0, 0.7, 0.5, 0.3] {
+                    let mut spec = crate::dynamics::run::RunSpec::new(a, b);
+                    spec.dt_s = dt_s;
+                    let flat_out = crate::dynamics::run::simulate_run(&p, &track, &spec).unwrap();
+                    spec.coast = crate::dynamics::run::CoastPolicy::MeetRunningTime(
+                        1.08 * flat_out.running_time_s,
+                    );
+                    crate::dynamics::run::simulate_run(&p, &track, &spec).unwrap();
+                    runs += 2;
+                }
+            }
+        }
+        assert!(runs >= 24);
+        assert_eq!(UNCONVERGED_SEARCHES.with(|n| n.get()), 0);
     }
 
     /// The event function met at a speed kink during a brake build-up on the reference
