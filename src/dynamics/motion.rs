@@ -1434,7 +1434,8 @@ mod tests {
 
     /// Whole runs of the reference EMU between the stations of both bundled profiles
     /// (gradients, curves, a speed restriction), flat out and coasting to a supplement,
-    /// at several steps: every event search converges.
+    /// at several steps: every event search converges. Before the Illinois fix (and the
+    /// Newton search on the cubic) 3 searches here stopped at their iteration limit.
     #[test]
     fn event_searches_converge_over_whole_runs() {
         let p = crate::dynamics::run::tests::emu();
@@ -1463,6 +1464,32 @@ mod tests {
             }
         }
         assert!(runs >= 24);
+        assert_eq!(UNCONVERGED_SEARCHES.with(|n| n.get()), 0);
+    }
+
+    /// The reference study's first quarter of an hour (trains under movement authority
+    /// and supply limits): every event search converges. Before the Illinois fix (and the
+    /// Newton search on the cubic) 10 searches here stopped at their iteration limit, one
+    /// of them at a speed kink during a brake build-up (05:39, DN-1) with a bracket of
+    /// 0.08 s.
+    #[test]
+    fn event_searches_converge_in_the_reference_study() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let dir = tempfile::tempdir().unwrap();
+        let study = serde_json::json!({
+            "name": "reference study, 05:30-05:45",
+            "network": root.join("networks/metro_line_1500v.json"),
+            "timetable": root.join("timetables/metro_line_1500v_weekday.json"),
+            "rolling_stock": {"emu8": root.join("rolling_stock/krri_emu_8car_1500v.json")},
+            "start": "05:30:00",
+            "end": "05:45:00",
+            "step_s": 1
+        });
+        let path = dir.path().join("study.json");
+        std::fs::write(&path, study.to_string()).unwrap();
+        UNCONVERGED_SEARCHES.with(|n| n.set(0));
+        let run = crate::study::run::run_study(&path, &mut |_, _| {}).unwrap();
+        assert!(run.summary.services_run > 0 && run.summary.electrical.is_some());
         assert_eq!(UNCONVERGED_SEARCHES.with(|n| n.get()), 0);
     }
 
