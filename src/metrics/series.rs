@@ -119,28 +119,36 @@ fn screening_bound(max_hi: f64, max_lo: f64) -> f64 {
 
 impl Prefix {
     fn new(samples: &[f64]) -> Self {
-        let mut values = Vec::with_capacity(samples.len() + 1);
-        let mut squares = Vec::with_capacity(samples.len() + 1);
+        let n = samples.len() + 1;
+        let mut values = Vec::with_capacity(n);
+        let mut squares = Vec::with_capacity(n);
+        let mut values_hi = Vec::with_capacity(n);
+        let mut squares_hi = Vec::with_capacity(n);
+        // Largest |hi| and |lo| of each prefix, for the screening bounds: folded in the
+        // same pass, whose compensated sums are a serial chain that leaves time for them.
+        let mut extent = [0.0f64; 4];
+        let mut push = |v: Dd, q: Dd| {
+            values.push(v);
+            squares.push(q);
+            values_hi.push(v.hi());
+            squares_hi.push(q.hi());
+            for (m, x) in extent.iter_mut().zip([v.hi(), v.lo(), q.hi(), q.lo()]) {
+                *m = m.max(x.abs());
+            }
+        };
         let (mut v, mut q) = (Dd::default(), Dd::default());
-        values.push(v);
-        squares.push(q);
+        push(v, q);
         for &x in samples {
             v = v.add(x);
             q = q.add(x * x);
-            values.push(v);
-            squares.push(q);
+            push(v, q);
         }
-        let bound = |p: &[Dd]| {
-            let (hi, lo) = p.iter().fold((0.0f64, 0.0f64), |(h, l), d| {
-                (h.max(d.hi().abs()), l.max(d.lo().abs()))
-            });
-            screening_bound(hi, lo)
-        };
+        let [v_hi, v_lo, q_hi, q_lo] = extent;
         Prefix {
-            values_bound: bound(&values),
-            squares_bound: bound(&squares),
-            values_hi: values.iter().map(|d| d.hi()).collect(),
-            squares_hi: squares.iter().map(|d| d.hi()).collect(),
+            values_bound: screening_bound(v_hi, v_lo),
+            squares_bound: screening_bound(q_hi, q_lo),
+            values_hi,
+            squares_hi,
             values,
             squares,
         }
