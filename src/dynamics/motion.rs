@@ -1167,7 +1167,8 @@ impl<'a> TrainMotion<'a> {
     /// value.
     ///
     /// The state and its derivative are known at both ends of the step, so the root of the
-    /// event function along their cubic Hermite interpolant costs no integration. It is
+    /// event function along their cubic Hermite interpolant costs no integration
+    /// ([`cubic_root`]: Newton with the leading term's rate along the cubic). It is
     /// within the interpolant's error (O(h^5) in the state) of the root along the RK4
     /// steps, which Newton iterations on RK4 steps then reach; each iterate is pushed a
     /// quarter of the tolerance past the root so the bracket closes from both sides.
