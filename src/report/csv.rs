@@ -59,6 +59,139 @@ pub fn write_csv_atomic<R: Serialize>(
     }
 }
 
+/// A record of a large table written without serde by [`write_records_atomic`] (the
+/// train samples and trajectories of a day: some 10 MB each, which the serde path
+/// formatted at about 4,300 instructions per row of eight fields).
+pub trait CsvRecord {
+    /// The header: one name per field.
+    const HEADER: &'static [&'static str];
+    /// Appends this record's fields, in the header's order.
+    fn write_fields(&self, fields: &mut Fields<'_>);
+}
+
+impl<R: CsvRecord> CsvRecord for &R {
+    const HEADER: &'static [&'static str] = R::HEADER;
+    fn write_fields(&self, fields: &mut Fields<'_>) {
+        (**self).write_fields(fields);
+    }
+}
+
+/// The fields of one CSV record, written with the rules of the csv crate's default
+/// writer (those of [`write_csv_atomic`], so that either gives the same bytes): `,`
+/// between fields and `\n` after the record; a field holding `,`, `"`, `\r` or `\n`
+/// quoted, with its quotes doubled; an empty record written `""`; numbers in ryu's
+/// shortest round-trip form, as the csv crate's serializer writes them.
+pub struct Fields<'a> {
+    out: &'a mut Vec<u8>,
+    start: usize,
+    count: usize,
+}
+
+impl<'a> Fields<'a> {
+    fn new(out: &'a mut Vec<u8>) -> Self {
+        let start = out.len();
+        Fields {
+            out,
+            start,
+            count: 0,
+        }
+    }
+
+    fn separate(&mut self) {
+        if self.count > 0 {
+            self.out.push(b',');
+        }
+        self.count += 1;
+    }
+
+    /// A floating-point field (`NaN`, `inf`, `-inf` when not finite).
+    pub fn f64(&mut self, v: f64) {
+        self.separate();
+        // ryu writes a non-zero integer below 2^53 (every one of them exact) as its digits
+        // and `.0`, which the integer formatter writes in a fraction of the time: the
+        // times, and many chainages and powers, of a day's samples.
+        if v.fract() == 0.0 && v != 0.0 && v.abs() < EXACT_INTEGERS {
+            self.out
+                .extend_from_slice(itoa::Buffer::new().format(v as i64).as_bytes());
+            self.out.extend_from_slice(b".0");
+        } else {
+            self.out
+                .extend_from_slice(ryu::Buffer::new().format(v).as_bytes());
+        }
+    }
+
+    /// A text field.
+    pub fn str(&mut self, s: &str) {
+        self.separate();
+        let b = s.as_bytes();
+        if b.iter().any(|&c| matches!(c, b',' | b'"' | b'\r' | b'\n')) {
+            self.out.push(b'"');
+            for &c in b {
+                if c == b'"' {
+                    self.out.push(b'"');
+                }
+                self.out.push(c);
+            }
+            self.out.push(b'"');
+        } else {
+            self.out.extend_from_slice(b);
+        }
+    }
+
+    /// A text field from `Display` (formatted on the stack when it fits 64 bytes).
+    pub fn display(&mut self, d: impl std::fmt::Display) {
+        let mut buf = [0u8; 64];
+        let mut cursor = io::Cursor::new(&mut buf[..]);
+        match write!(cursor, "{d}").map(|()| cursor.position() as usize) {
+            Ok(n) => self.str(std::str::from_utf8(&buf[..n]).unwrap_or_default()),
+            Err(_) => self.str(&d.to_string()),
+        }
+    }
+
+    fn end(self) {
+        if self.out.len() == self.start {
+            self.out.extend_from_slice(b"\"\"");
+        }
+        self.out.push(b'\n');
+    }
+}
+
+/// 2^53: below it every integer is a float (see [`Fields::f64`]).
+const EXACT_INTEGERS: f64 = 9_007_199_254_740_992.0;
+
+/// Bytes buffered by [`write_records_atomic`] before each write to the file.
+const RECORD_BUFFER: usize = 1 << 16;
+
+/// Writes `rows` as a CSV file at `path`, atomically: the header of `R`, then one
+/// record per row; no rows give an empty file (as [`write_csv_atomic`]).
+pub fn write_records_atomic<R: CsvRecord>(
+    path: &Path,
+    rows: impl IntoIterator<Item = R>,
+) -> Result<(), ReportError> {
+    write_atomic_with(path, |file| {
+        let mut rows = rows.into_iter().peekable();
+        if rows.peek().is_none() {
+            return Ok(());
+        }
+        let mut buf = Vec::with_capacity(RECORD_BUFFER + 1024);
+        let mut header = Fields::new(&mut buf);
+        for name in R::HEADER {
+            header.str(name);
+        }
+        header.end();
+        for row in rows {
+            let mut fields = Fields::new(&mut buf);
+            row.write_fields(&mut fields);
+            fields.end();
+            if buf.len() >= RECORD_BUFFER {
+                file.write_all(&buf)?;
+                buf.clear();
+            }
+        }
+        file.write_all(&buf)
+    })
+}
+
 /// One named column of a column-oriented table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Column<'a> {
@@ -112,6 +245,18 @@ pub fn write_columns_atomic(path: &Path, columns: &[Column<'_>]) -> Result<(), R
     write_atomic(path, &columns_to_csv(columns)?)
 }
 
+/// The files `write_records_atomic` and `write_csv_atomic` (the csv crate's serializer)
+/// write from the same rows, as text (for the tests of each [`CsvRecord`]).
+#[cfg(test)]
+pub(crate) fn records_and_serde_text<R: CsvRecord + Serialize>(rows: &[R]) -> (String, String) {
+    let tmp = tempfile::tempdir().unwrap();
+    let (fast, serde) = (tmp.path().join("fast.csv"), tmp.path().join("serde.csv"));
+    write_records_atomic(&fast, rows).unwrap();
+    write_csv_atomic(&serde, rows).unwrap();
+    let text = |p: &Path| String::from_utf8(std::fs::read(p).unwrap()).unwrap();
+    (text(&fast), text(&serde))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -140,6 +285,110 @@ mod tests {
                 count: 0,
             },
         ]
+    }
+
+    /// A row for `write_records_atomic`: its fields in `Row`'s order.
+    #[derive(Serialize)]
+    struct Record {
+        x: f64,
+        name: String,
+        y: f64,
+    }
+
+    impl CsvRecord for Record {
+        const HEADER: &'static [&'static str] = &["x", "name", "y"];
+        fn write_fields(&self, f: &mut Fields<'_>) {
+            f.f64(self.x);
+            f.str(&self.name);
+            f.f64(self.y);
+        }
+    }
+
+    fn same_bytes_as_serde(rows: &[Record]) -> bool {
+        let (fast, serde) = records_and_serde_text(rows);
+        fast == serde
+    }
+
+    proptest::proptest! {
+        /// Any float (its bits at random), any integer-valued one (the integer fast
+        /// path and its edges at 2^53) and any text (quotes, delimiters, line breaks).
+        #[test]
+        fn records_are_the_serde_bytes(
+            bits in proptest::prelude::any::<u64>(),
+            int in -(1i64 << 54)..(1i64 << 54),
+            name in "[a-z,\"\r\n -]{0,6}",
+        ) {
+            let rows = [
+                Record { x: f64::from_bits(bits), name: name.clone(), y: int as f64 },
+                Record { x: int as f64 / 8.0, name: String::new(), y: -(int as f64) },
+            ];
+            proptest::prop_assert!(same_bytes_as_serde(&rows));
+        }
+    }
+
+    #[test]
+    fn records_edge_cases_are_the_serde_bytes() {
+        let specials = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5,
+            1e15,
+            9_007_199_254_740_991.0,
+            9_007_199_254_740_992.0,
+            1e16,
+            1e21,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            5e-324,
+        ];
+        let rows: Vec<Record> = specials
+            .iter()
+            .map(|&v| Record {
+                x: v,
+                name: "a\"b".into(),
+                y: -v,
+            })
+            .collect();
+        assert!(same_bytes_as_serde(&rows));
+        let tmp = tempfile::tempdir().unwrap();
+        let empty = tmp.path().join("empty.csv");
+        write_records_atomic(&empty, Vec::<Record>::new()).unwrap();
+        assert!(std::fs::read(&empty).unwrap().is_empty());
+        // Past the buffer: many rows.
+        let many: Vec<Record> = (0..20_000)
+            .map(|k| Record {
+                x: f64::from(k) * 0.37,
+                name: format!("s{k}"),
+                y: f64::from(k),
+            })
+            .collect();
+        assert!(same_bytes_as_serde(&many));
+    }
+
+    /// A record whose only field is empty is written `""` (as the csv crate does).
+    #[test]
+    fn empty_single_field_record_is_quoted() {
+        struct One(&'static str);
+        impl CsvRecord for One {
+            const HEADER: &'static [&'static str] = &["a"];
+            fn write_fields(&self, f: &mut Fields<'_>) {
+                f.str(self.0);
+            }
+        }
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("one.csv");
+        write_records_atomic(&path, [One(""), One("x")]).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "a\n\"\"\nx\n");
+        let mut w = ::csv::Writer::from_writer(Vec::new());
+        w.write_record(["a"]).unwrap();
+        w.write_record([""]).unwrap();
+        w.write_record(["x"]).unwrap();
+        assert_eq!(w.into_inner().unwrap(), b"a\n\"\"\nx\n");
     }
 
     #[test]

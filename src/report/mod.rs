@@ -11,7 +11,12 @@ mod svg;
 use std::path::PathBuf;
 
 pub use self::atomic::{write_atomic, write_atomic_with, write_json_atomic};
-pub use self::csv::{Column, columns_to_csv, rows_to_csv, write_columns_atomic, write_csv_atomic};
+#[cfg(test)]
+pub(crate) use self::csv::records_and_serde_text;
+pub use self::csv::{
+    Column, CsvRecord, Fields, columns_to_csv, rows_to_csv, write_columns_atomic, write_csv_atomic,
+    write_records_atomic,
+};
 pub use self::svg::{
     Chart, DEFAULT_HEIGHT, DEFAULT_WIDTH, ReferenceLine, Series, SeriesStyle, render_svg,
     write_svg_atomic, write_svg_atomic_sized,

@@ -349,7 +349,9 @@ struct TrainRow<'a> {
     mean_useful_voltage_v: Option<f64>,
 }
 
-#[derive(Serialize)]
+/// A row of `train_supply.csv`, written by [`report::write_records_atomic`] (the serde
+/// derive only checks, in the tests, that both give the same bytes).
+#[cfg_attr(test, derive(Serialize))]
 struct TrainSupplyRow<'a> {
     time_s: f64,
     service: &'a str,
@@ -359,6 +361,30 @@ struct TrainSupplyRow<'a> {
     current_a: f64,
     requested_kw: f64,
     delivered_kw: f64,
+}
+
+impl report::CsvRecord for TrainSupplyRow<'_> {
+    const HEADER: &'static [&'static str] = &[
+        "time_s",
+        "service",
+        "track",
+        "chainage_m",
+        "voltage_v",
+        "current_a",
+        "requested_kw",
+        "delivered_kw",
+    ];
+
+    fn write_fields(&self, f: &mut report::Fields<'_>) {
+        f.f64(self.time_s);
+        f.str(self.service);
+        f.str(self.track);
+        f.f64(self.chainage_m);
+        f.f64(self.voltage_v);
+        f.f64(self.current_a);
+        f.f64(self.requested_kw);
+        f.f64(self.delivered_kw);
+    }
 }
 
 /// Mean power (kW) and RMS current (A) of every substation over consecutive intervals
@@ -601,7 +627,7 @@ pub fn write_electrical_outputs(
             requested_kw: t.requested_power_w / 1e3,
             delivered_kw: t.delivered_power_w / 1e3,
         });
-        report::write_csv_atomic(&out("train_supply.csv"), rows)?;
+        report::write_records_atomic(&out("train_supply.csv"), rows)?;
     }
     report::write_svg_atomic(
         &out("substation_power.svg"),
@@ -941,4 +967,48 @@ pub fn format_electrical_summary(e: &ElectricalSummary) -> String {
         ),
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `train_supply.csv` is written without serde (`report::write_records_atomic`): the
+    /// same bytes as the csv crate's serializer, header included.
+    #[test]
+    fn train_supply_records_are_the_serde_bytes() {
+        let rows: Vec<TrainSupplyRow> = [
+            (
+                19_800.0,
+                450.0,
+                1647.6986810199453,
+                91.03606243536481,
+                150.0,
+                150.0,
+            ),
+            (19_801.0, 0.0, -0.0, 1e-300, -2500.0, -1234.125),
+            (
+                1e17,
+                f64::INFINITY,
+                f64::NAN,
+                5e-324,
+                0.1 + 0.2,
+                -9_007_199_254_740_991.0,
+            ),
+        ]
+        .into_iter()
+        .map(|(t, x, u, i, p, q)| TrainSupplyRow {
+            time_s: t,
+            service: "DN-\"2\"",
+            track: "DN2",
+            chainage_m: x,
+            voltage_v: u,
+            current_a: i,
+            requested_kw: p,
+            delivered_kw: q,
+        })
+        .collect();
+        let (fast, serde) = report::records_and_serde_text(&rows);
+        assert_eq!(fast, serde);
+    }
 }

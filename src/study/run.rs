@@ -254,6 +254,20 @@ pub fn clock(t_s: f64) -> String {
 #[derive(Debug, Clone, Copy)]
 struct Clock(f64);
 
+impl Clock {
+    /// `HH:MM:SS` as [`Display`](std::fmt::Display) writes it, without the formatting
+    /// machinery (a cell of every trajectory row), for times from 0 up to 100 h.
+    fn hms(&self) -> Option<[u8; 8]> {
+        let t = self.0.round() as i64;
+        if !(0..100 * 3600).contains(&t) {
+            return None;
+        }
+        let two = |x: i64| [b'0' + (x / 10) as u8, b'0' + (x % 10) as u8];
+        let ([h1, h2], [m1, m2], [s1, s2]) = (two(t / 3600), two(t / 60 % 60), two(t % 60));
+        Some([h1, h2, b':', m1, m2, b':', s1, s2])
+    }
+}
+
 impl std::fmt::Display for Clock {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let t = self.0.round() as i64;
@@ -302,7 +316,9 @@ struct ConflictRow<'a> {
     chainage_m: f64,
 }
 
-#[derive(Serialize)]
+/// A row of `trajectory.csv`, written by [`report::write_records_atomic`] (the serde
+/// derive only checks, in the tests, that both give the same bytes).
+#[cfg_attr(test, derive(Serialize))]
 struct TrajectoryRow<'a> {
     time: Clock,
     time_s: f64,
@@ -312,6 +328,33 @@ struct TrajectoryRow<'a> {
     speed_kmh: f64,
     mode: &'a str,
     electrical_power_kw: f64,
+}
+
+impl report::CsvRecord for TrajectoryRow<'_> {
+    const HEADER: &'static [&'static str] = &[
+        "time",
+        "time_s",
+        "service",
+        "track",
+        "chainage_m",
+        "speed_kmh",
+        "mode",
+        "electrical_power_kw",
+    ];
+
+    fn write_fields(&self, f: &mut report::Fields<'_>) {
+        match self.time.hms() {
+            Some(hms) => f.str(std::str::from_utf8(&hms).unwrap_or_default()),
+            None => f.display(self.time),
+        }
+        f.f64(self.time_s);
+        f.str(self.service);
+        f.str(self.track);
+        f.f64(self.chainage_m);
+        f.f64(self.speed_kmh);
+        f.str(self.mode);
+        f.f64(self.electrical_power_kw);
+    }
 }
 
 /// Writes `summary.json`, `services.csv`, `conflicts.csv`, `trajectory.csv` (when the
@@ -386,7 +429,7 @@ fn write_traffic_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, Rep
             mode: t.mode,
             electrical_power_kw: t.electrical_power_w / 1e3,
         });
-        report::write_csv_atomic(&out("trajectory.csv"), rows)?;
+        report::write_records_atomic(&out("trajectory.csv"), rows)?;
         report::write_svg_atomic(&out("train_graph.svg"), &train_graph(run))?;
     }
     Ok(written)
@@ -510,5 +553,46 @@ mod tests {
             );
         }
         assert_eq!(clock(90_061.0), "25:01:01");
+    }
+
+    /// `Clock::hms` writes `Display`'s text wherever it answers, and answers for every
+    /// time of a day and beyond (to 100 h).
+    #[test]
+    fn clock_hms_is_display() {
+        let times = (0..400_000).map(|t| f64::from(t) * 0.9);
+        for t in times.chain([-0.4, -0.6, 359_999.4, 359_999.5, 1e15, f64::NAN]) {
+            let c = Clock(t);
+            match c.hms() {
+                Some(hms) => assert_eq!(std::str::from_utf8(&hms).unwrap(), c.to_string()),
+                None => assert!(!(-0.5..359_999.5).contains(&t), "t = {t}"),
+            }
+        }
+    }
+
+    /// `trajectory.csv` is written without serde (`report::write_records_atomic`): the
+    /// same bytes as the csv crate's serializer, header included, for times inside and
+    /// outside `Clock::hms`'s range, integral and other numbers, and every mode.
+    #[test]
+    fn trajectory_records_are_the_serde_bytes() {
+        let rows: Vec<TrajectoryRow> = [
+            (19_800.0, 0.0, 0.0, "dwell", 150.0),
+            (19_801.4, 530.25, 12.5, "motoring", 1234.5678),
+            (-3.0, -0.0, -1e-7, "coasting", -0.0),
+            (400_000.0, 1e21, f64::NAN, "braking", f64::NEG_INFINITY),
+        ]
+        .into_iter()
+        .map(|(t, x, v, mode, p)| TrajectoryRow {
+            time: Clock(t),
+            time_s: t,
+            service: "UP-1",
+            track: "UP,1",
+            chainage_m: x,
+            speed_kmh: v,
+            mode,
+            electrical_power_kw: p,
+        })
+        .collect();
+        let (fast, serde) = report::records_and_serde_text(&rows);
+        assert_eq!(fast, serde);
     }
 }
