@@ -120,6 +120,26 @@ impl<'a> Fields<'a> {
         }
     }
 
+    /// An integer field.
+    pub fn u64(&mut self, v: u64) {
+        self.separate();
+        self.out
+            .extend_from_slice(itoa::Buffer::new().format(v).as_bytes());
+    }
+
+    /// An empty field (what the csv crate writes for `None`).
+    pub fn empty(&mut self) {
+        self.separate();
+    }
+
+    /// [`Self::f64`], or an empty field for `None`.
+    pub fn opt_f64(&mut self, v: Option<f64>) {
+        match v {
+            Some(v) => self.f64(v),
+            None => self.empty(),
+        }
+    }
+
     /// A text field.
     pub fn str(&mut self, s: &str) {
         self.separate();
@@ -293,14 +313,18 @@ mod tests {
         x: f64,
         name: String,
         y: f64,
+        n: u64,
+        opt: Option<f64>,
     }
 
     impl CsvRecord for Record {
-        const HEADER: &'static [&'static str] = &["x", "name", "y"];
+        const HEADER: &'static [&'static str] = &["x", "name", "y", "n", "opt"];
         fn write_fields(&self, f: &mut Fields<'_>) {
             f.f64(self.x);
             f.str(&self.name);
             f.f64(self.y);
+            f.u64(self.n);
+            f.opt_f64(self.opt);
         }
     }
 
@@ -319,8 +343,8 @@ mod tests {
             name in "[a-z,\"\r\n -]{0,6}",
         ) {
             let rows = [
-                Record { x: f64::from_bits(bits), name: name.clone(), y: int as f64 },
-                Record { x: int as f64 / 8.0, name: String::new(), y: -(int as f64) },
+                Record { x: f64::from_bits(bits), name: name.clone(), y: int as f64, n: bits, opt: None },
+                Record { x: int as f64 / 8.0, name: String::new(), y: -(int as f64), n: 0, opt: Some(f64::from_bits(bits)) },
             ];
             proptest::prop_assert!(same_bytes_as_serde(&rows));
         }
@@ -352,6 +376,8 @@ mod tests {
                 x: v,
                 name: "a\"b".into(),
                 y: -v,
+                n: u64::MAX,
+                opt: Some(v),
             })
             .collect();
         assert!(same_bytes_as_serde(&rows));
@@ -365,6 +391,8 @@ mod tests {
                 x: f64::from(k) * 0.37,
                 name: format!("s{k}"),
                 y: f64::from(k),
+                n: k as u64,
+                opt: (k % 3 == 0).then_some(0.5),
             })
             .collect();
         assert!(same_bytes_as_serde(&many));

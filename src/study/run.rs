@@ -290,19 +290,60 @@ impl Serialize for Clock {
     }
 }
 
-#[derive(Serialize)]
+/// A row of `services.csv`, written by [`report::write_records_atomic`] (the serde
+/// derive only checks, in the tests, that both give the same bytes).
+#[cfg_attr(test, derive(Serialize))]
 struct ServiceStopRow<'a> {
     service: &'a str,
     pattern: &'a str,
     train_set: usize,
     station: &'a str,
-    scheduled_arrival: Option<String>,
-    arrival: Option<String>,
+    scheduled_arrival: Option<Clock>,
+    arrival: Option<Clock>,
     arrival_delay_s: Option<f64>,
-    scheduled_departure: Option<String>,
-    departure: Option<String>,
+    scheduled_departure: Option<Clock>,
+    departure: Option<Clock>,
     departure_delay_s: Option<f64>,
     stop_error_m: Option<f64>,
+}
+
+impl report::CsvRecord for ServiceStopRow<'_> {
+    const HEADER: &'static [&'static str] = &[
+        "service",
+        "pattern",
+        "train_set",
+        "station",
+        "scheduled_arrival",
+        "arrival",
+        "arrival_delay_s",
+        "scheduled_departure",
+        "departure",
+        "departure_delay_s",
+        "stop_error_m",
+    ];
+
+    fn write_fields(&self, f: &mut report::Fields<'_>) {
+        f.str(self.service);
+        f.str(self.pattern);
+        f.u64(self.train_set as u64);
+        f.str(self.station);
+        clock_field(f, self.scheduled_arrival);
+        clock_field(f, self.arrival);
+        f.opt_f64(self.arrival_delay_s);
+        clock_field(f, self.scheduled_departure);
+        clock_field(f, self.departure);
+        f.opt_f64(self.departure_delay_s);
+        f.opt_f64(self.stop_error_m);
+    }
+}
+
+/// A [`Clock`] cell (empty for `None`).
+fn clock_field(f: &mut report::Fields<'_>, c: Option<Clock>) {
+    match c.map(|c| (c, c.hms())) {
+        Some((_, Some(hms))) => f.str(std::str::from_utf8(&hms).unwrap_or_default()),
+        Some((c, None)) => f.display(c),
+        None => f.empty(),
+    }
 }
 
 #[derive(Serialize)]
@@ -343,10 +384,7 @@ impl report::CsvRecord for TrajectoryRow<'_> {
     ];
 
     fn write_fields(&self, f: &mut report::Fields<'_>) {
-        match self.time.hms() {
-            Some(hms) => f.str(std::str::from_utf8(&hms).unwrap_or_default()),
-            None => f.display(self.time),
-        }
+        clock_field(f, Some(self.time));
         f.f64(self.time_s);
         f.str(self.service);
         f.str(self.track);
@@ -398,16 +436,16 @@ fn write_traffic_outputs(run: &StudyRun, dir: &Path) -> Result<Vec<PathBuf>, Rep
             pattern: &s.pattern,
             train_set: s.train_set,
             station: &st.station,
-            scheduled_arrival: st.scheduled_arrival_s.map(clock),
-            arrival: st.arrival_s.map(clock),
+            scheduled_arrival: st.scheduled_arrival_s.map(Clock),
+            arrival: st.arrival_s.map(Clock),
             arrival_delay_s: st.arrival_delay_s(),
-            scheduled_departure: st.scheduled_departure_s.map(clock),
-            departure: st.departure_s.map(clock),
+            scheduled_departure: st.scheduled_departure_s.map(Clock),
+            departure: st.departure_s.map(Clock),
             departure_delay_s: st.departure_delay_s(),
             stop_error_m: st.stop_error_m,
         })
     });
-    report::write_csv_atomic(&out("services.csv"), rows)?;
+    report::write_records_atomic(&out("services.csv"), rows)?;
     let conflicts = r.conflicts.iter().map(|c| ConflictRow {
         service: &c.service,
         blocked_by: &c.blocked_by,
@@ -567,6 +605,33 @@ mod tests {
                 None => assert!(!(-0.5..359_999.5).contains(&t), "t = {t}"),
             }
         }
+    }
+
+    /// `services.csv` is written without serde (`report::write_records_atomic`): the
+    /// same bytes as the csv crate's serializer, for stops with and without times.
+    #[test]
+    fn service_stop_records_are_the_serde_bytes() {
+        let row = |arr: Option<f64>, dep: Option<f64>, err: Option<f64>| ServiceStopRow {
+            service: "UP-1",
+            pattern: "all stops",
+            train_set: 7,
+            station: "Old \"Town\"",
+            scheduled_arrival: arr.map(|t| Clock(t - 30.0)),
+            arrival: arr.map(Clock),
+            arrival_delay_s: arr.map(|_| 30.0),
+            scheduled_departure: dep.map(Clock),
+            departure: dep.map(|t| Clock(t + 0.4)),
+            departure_delay_s: dep.map(|_| 0.4),
+            stop_error_m: err,
+        };
+        let rows = [
+            row(None, Some(19_800.0), None),
+            row(Some(20_000.0), Some(20_030.0), Some(-0.25)),
+            row(Some(400_000.0), None, Some(0.0)),
+            row(Some(-5.0), None, None),
+        ];
+        let (fast, serde) = report::records_and_serde_text(&rows);
+        assert_eq!(fast, serde);
     }
 
     /// `trajectory.csv` is written without serde (`report::write_records_atomic`): the
