@@ -59,9 +59,9 @@ pub fn write_csv_atomic<R: Serialize>(
     }
 }
 
-/// A record of a large table written without serde by [`write_records_atomic`] (the
-/// train samples and trajectories of a day: some 10 MB each, which the serde path
-/// formatted at about 4,300 instructions per row of eight fields).
+/// A record of a large table written without serde by [`write_records_atomic`] (a
+/// day's train samples and trajectories, some 10 MB each, and its service stops, which
+/// the serde path formatted at about 4,300 instructions per row of eight fields).
 pub trait CsvRecord {
     /// The header: one name per field.
     const HEADER: &'static [&'static str];
@@ -307,7 +307,7 @@ mod tests {
         ]
     }
 
-    /// A row for `write_records_atomic`: its fields in `Row`'s order.
+    /// A row for `write_records_atomic` and, to compare, for serde.
     #[derive(Serialize)]
     struct Record {
         x: f64,
