@@ -250,7 +250,7 @@ pub fn clock(t_s: f64) -> String {
     Clock(t_s).to_string()
 }
 
-/// [`clock`] as a value that serializes without an allocation (a CSV cell per row).
+/// [`clock`] as a value, written into a CSV cell without an allocation (`clock_field`).
 #[derive(Debug, Clone, Copy)]
 struct Clock(f64);
 
@@ -275,6 +275,8 @@ impl std::fmt::Display for Clock {
     }
 }
 
+/// For the serde writer the tests compare `clock_field` with.
+#[cfg(test)]
 impl Serialize for Clock {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         use std::io::Write;
@@ -339,10 +341,12 @@ impl report::CsvRecord for ServiceStopRow<'_> {
 
 /// A [`Clock`] cell (empty for `None`).
 fn clock_field(f: &mut report::Fields<'_>, c: Option<Clock>) {
-    match c.map(|c| (c, c.hms())) {
-        Some((_, Some(hms))) => f.str(std::str::from_utf8(&hms).unwrap_or_default()),
-        Some((c, None)) => f.display(c),
-        None => f.empty(),
+    let Some(c) = c else {
+        return f.empty();
+    };
+    match c.hms() {
+        Some(hms) => f.str(std::str::from_utf8(&hms).unwrap_or_default()),
+        None => f.display(c),
     }
 }
 
