@@ -320,12 +320,7 @@ impl Network {
         // Fast paths (this runs every step): one branch-free pass over the branches and
         // one over the trains; the detailed checks below, which name the first
         // offending element, run only when something is wrong.
-        let branches_ok = self.branches.iter().fold(true, |ok, b| {
-            ok & (b.from < n)
-                & (b.to < n)
-                & (b.resistance_ohm > 0.0)
-                & (b.resistance_ohm < f64::INFINITY)
-        });
+        let branches_ok = branches_ok(&self.branches, n);
         let trains_ok = trains.iter().fold(true, |ok, t| ok & train_ok(t, n));
         for (k, b) in self.branches.iter().enumerate().filter(|_| !branches_ok) {
             node(&|| format!("branch {k} from"), b.from)?;
@@ -462,6 +457,20 @@ impl Network {
         }
         Ok(())
     }
+}
+
+/// Every branch joins nodes below `n` through a finite resistance > 0: two maxima, no
+/// branches. A positive finite f64 has its bits in `1..=f64::MAX.to_bits()`, so
+/// `bits - 1` (wrapping: +0.0 becomes `u64::MAX`) is below `f64::MAX.to_bits()` exactly
+/// for those; -0.0, negatives, infinities and NaNs land above.
+fn branches_ok(branches: &[Branch], n: usize) -> bool {
+    let (max_node, max_r) = branches.iter().fold((0usize, 0u64), |(m, r), b| {
+        (
+            m.max(b.from).max(b.to),
+            r.max(b.resistance_ohm.to_bits().wrapping_sub(1)),
+        )
+    });
+    branches.is_empty() || (max_node < n && max_r < f64::MAX.to_bits())
 }
 
 /// The conditions of [`Network::validate`] on one train, evaluated without branches.

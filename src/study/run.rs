@@ -501,7 +501,7 @@ fn train_graph(run: &StudyRun) -> Chart {
         let mut points = Vec::new();
         let mut last: Option<&str> = None;
         for t in samples {
-            if last.is_some_and(|l| l != t.service) {
+            if last.is_some_and(|l| l != &*t.service) {
                 points.push((f64::NAN, f64::NAN));
             }
             last = Some(&t.service);

@@ -470,7 +470,8 @@ impl<S> Ord for Queued<S> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct RouteSegment {
     pub step: RouteStep,
-    pub track_id: String,
+    /// Shared, so that every trajectory sample on the segment names it without a copy.
+    pub track_id: std::sync::Arc<str>,
     /// Route chainage where the segment starts and ends (m).
     pub route_start_m: f64,
     pub route_end_m: f64,
@@ -561,7 +562,7 @@ impl RouteProfile {
             let end = at + t.length_m();
             segments.push(RouteSegment {
                 step,
-                track_id: t.id.clone(),
+                track_id: t.id.as_str().into(),
                 route_start_m: at,
                 route_end_m: end,
                 track_entry_m: graph.entry_m(step),

@@ -25,6 +25,7 @@ use crate::traffic::legs::{LegPlan, LegPlanCache};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// How trains are kept apart.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -209,15 +210,16 @@ impl Conflict {
     }
 }
 
-/// One train at one sample time.
+/// One train at one sample time. The names are shared (`Arc<str>`): a day has
+/// 120,000 samples of a few dozen services and tracks.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TrajectorySample {
     pub time_s: f64,
-    pub service: String,
-    pub track: String,
+    pub service: Arc<str>,
+    pub track: Arc<str>,
     pub chainage_m: f64,
     /// Where the rear of the train is (its track and chainage).
-    pub rear_track: String,
+    pub rear_track: Arc<str>,
     pub rear_chainage_m: f64,
     pub route_m: f64,
     pub speed_ms: f64,
@@ -360,6 +362,7 @@ pub fn simulate_traffic_with_cache(
     }
     let plans = prepare_patterns(graph, timetable, stock, settings, leg_plans)?;
     let services = timetable.services();
+    let ids: Vec<Arc<str>> = services.iter().map(|s| s.id.as_str().into()).collect();
     let mut trains: Vec<TrainRun> = services
         .iter()
         .enumerate()
@@ -441,7 +444,7 @@ pub fn simulate_traffic_with_cache(
         if let Some(every) = sample_every
             && k % every == 0
         {
-            sample(t, &trains, &live, &plans, stock, &services, &mut trajectory);
+            sample(t, &trains, &live, &plans, stock, &ids, &mut trajectory);
         }
         progress(k, steps);
         if k == steps {
@@ -664,7 +667,7 @@ fn track_hold(
             *hold = Some(OpenHold {
                 start_s: t,
                 blocker: b,
-                track: seg.track_id.clone(),
+                track: seg.track_id.to_string(),
                 chainage_m: at.chainage_m,
             });
         }
@@ -970,7 +973,7 @@ fn sample(
     live: &[usize],
     plans: &[PatternPlan],
     stock: &[(String, TrainParams)],
-    services: &[crate::model::Service],
+    ids: &[Arc<str>],
     out: &mut Vec<TrajectorySample>,
 ) {
     for tr in live.iter().map(|&i| &trains[i]) {
@@ -995,7 +998,7 @@ fn sample(
         };
         out.push(TrajectorySample {
             time_s: t,
-            service: services[tr.service].id.clone(),
+            service: ids[tr.service].clone(),
             track: seg.track_id.clone(),
             chainage_m: seg.track_m(front),
             rear_track: rear_seg.track_id.clone(),
