@@ -78,6 +78,9 @@ pub struct TrackLookup {
     speed_limit: Piecewise<f64>,
     /// Elevation at each gradient bound (m), relative to the start.
     elevation_at_bounds: Vec<f64>,
+    /// The gradient, curve and limit bounds, sorted and deduplicated: the part of
+    /// [`TrackLookup::breakpoints`] that does not depend on the train.
+    fixed_breakpoints: Vec<f64>,
 }
 
 impl TrackLookup {
@@ -104,18 +107,24 @@ impl TrackLookup {
             let rise = g / 1000.0 * (gradient.bounds[i + 1] - gradient.bounds[i]);
             elevation_at_bounds.push(elevation_at_bounds[i] + rise);
         }
+        let radius = Piecewise::from_sections(start, end, None, &curves);
+        let speed_limit =
+            Piecewise::from_sections(start, end, kmh_to_ms(profile.line_speed_kmh), &limits);
+        let mut fixed_breakpoints: Vec<f64> = (gradient.bounds.iter())
+            .chain(&radius.bounds)
+            .chain(&speed_limit.bounds)
+            .copied()
+            .collect();
+        fixed_breakpoints.sort_by(f64::total_cmp);
+        fixed_breakpoints.dedup();
         Self {
             start_m: start,
             end_m: end,
             gradient,
-            radius: Piecewise::from_sections(start, end, None, &curves),
-            speed_limit: Piecewise::from_sections(
-                start,
-                end,
-                kmh_to_ms(profile.line_speed_kmh),
-                &limits,
-            ),
+            radius,
+            speed_limit,
             elevation_at_bounds,
+            fixed_breakpoints,
         }
     }
 
@@ -189,25 +198,81 @@ impl TrackLookup {
     /// that point: gradient, curve and limit bounds, and limit bounds plus the length (the
     /// rear clearing a restriction). Sorted and deduplicated.
     pub fn breakpoints(&self, length_m: f64) -> Vec<f64> {
-        let mut points: Vec<f64> = self
-            .gradient
-            .bounds
-            .iter()
-            .chain(&self.radius.bounds)
-            .chain(&self.speed_limit.bounds)
-            .copied()
-            .chain(self.speed_limit.bounds.iter().map(|b| b + length_m))
-            .collect();
-        points.sort_by(f64::total_cmp);
-        points.dedup();
-        points
+        merge_breakpoints(&self.fixed_breakpoints, &self.speed_limit.bounds, length_m)
     }
+}
+
+/// `fixed` (sorted by `total_cmp`, deduplicated) merged with `limits` shifted by
+/// `length_m`, deduplicated: the same as sorting and deduplicating both together, as
+/// each run of equal values keeps its first in `total_cmp` order either way (`-0.0`
+/// before `0.0`). Falls back to the sort if the shifted bounds are out of order.
+fn merge_breakpoints(fixed: &[f64], limits: &[f64], length_m: f64) -> Vec<f64> {
+    let mut points = Vec::with_capacity(fixed.len() + limits.len());
+    let shifted = limits.iter().map(|b| b + length_m);
+    let in_order = limits
+        .windows(2)
+        .all(|w| (w[0] + length_m).total_cmp(&(w[1] + length_m)).is_le());
+    if in_order {
+        let mut rest = fixed;
+        for x in shifted {
+            let before = rest.partition_point(|f| f.total_cmp(&x).is_le());
+            points.extend_from_slice(&rest[..before]);
+            points.push(x);
+            rest = &rest[before..];
+        }
+        points.extend_from_slice(rest);
+    } else {
+        points.extend_from_slice(fixed);
+        points.extend(shifted);
+        points.sort_by(f64::total_cmp);
+    }
+    points.dedup();
+    points
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::{GradientSection, SpeedLimitSection, TrackProfile};
+
+    /// Regression guard for the merge that replaced sorting all bounds per leg: the
+    /// same values, bit for bit, as sorting and deduplicating everything (duplicates,
+    /// signed zeros, shifted bounds landing on fixed ones, unsorted limits).
+    #[test]
+    fn merged_breakpoints_equal_the_sorted_union() {
+        fn sorted_union(raw: &[f64], limits: &[f64], length_m: f64) -> Vec<f64> {
+            let mut all: Vec<f64> = raw.to_vec();
+            all.extend(limits.iter().map(|b| b + length_m));
+            all.sort_by(f64::total_cmp);
+            all.dedup();
+            all
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut g: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = |m: u64| {
+            g ^= g << 13;
+            g ^= g >> 7;
+            g ^= g << 17;
+            g % m
+        };
+        for case in 0..2000 {
+            let pick = |k: u64| [-0.0, 0.0, 100.0, 250.0, 250.0, 400.0, 1e3][k as usize];
+            let raw: Vec<f64> = (0..next(8)).map(|_| pick(next(7))).collect();
+            let mut limits: Vec<f64> = (0..next(6)).map(|_| pick(next(7))).collect();
+            if case % 3 != 0 {
+                limits.sort_by(f64::total_cmp);
+            }
+            let length_m = [0.0, -0.0, 150.0, 300.0][next(4) as usize];
+            let mut fixed = raw.clone();
+            fixed.sort_by(f64::total_cmp);
+            fixed.dedup();
+            assert_eq!(
+                bits(&merge_breakpoints(&fixed, &limits, length_m)),
+                bits(&sorted_union(&raw, &limits, length_m)),
+                "raw {raw:?} limits {limits:?} length {length_m}"
+            );
+        }
+    }
 
     fn profile() -> TrackProfile {
         TrackProfile {
