@@ -459,10 +459,11 @@ impl Network {
     }
 }
 
-/// Every branch joins nodes below `n` through a finite resistance > 0: two maxima, no
-/// branches. A positive finite f64 has its bits in `1..=f64::MAX.to_bits()`, so
-/// `bits - 1` (wrapping: +0.0 becomes `u64::MAX`) is below `f64::MAX.to_bits()` exactly
-/// for those; -0.0, negatives, infinities and NaNs land above.
+/// Every branch joins nodes below `n` through a finite resistance > 0: two running
+/// maxima, no conditional jumps. A positive finite f64 has its bits in
+/// `1..=f64::MAX.to_bits()`, so `bits - 1` (wrapping: +0.0 becomes `u64::MAX`) is below
+/// `f64::MAX.to_bits()` exactly for those; -0.0, negatives, infinities and NaNs land
+/// above.
 fn branches_ok(branches: &[Branch], n: usize) -> bool {
     let (max_node, max_r) = branches.iter().fold((0usize, 0u64), |(m, r), b| {
         (
