@@ -455,7 +455,8 @@ impl<'a> Series<'a> {
             return Err(MetricsError::InvalidPointCount { points });
         }
         let mut sorted = self.samples.to_vec();
-        sorted.sort_by(|a, b| b.total_cmp(a));
+        // Unstable is exact here: values equal under `total_cmp` have the same bits.
+        sorted.sort_unstable_by(|a, b| b.total_cmp(a));
         let n = sorted.len();
         let last = points - 1;
         let out = (0..points)

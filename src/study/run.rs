@@ -11,10 +11,11 @@ use crate::traffic::graph::{LoadedStudy, NetworkGraph, RouteError};
 use crate::traffic::legs::LegPlanCache;
 use crate::traffic::sim::PowerSupply;
 use crate::traffic::sim::{
-    InjectedDelay, Separation, TrafficError, TrafficResult, TrafficSettings,
+    InjectedDelay, Separation, TrafficError, TrafficResult, TrafficSettings, TrajectorySample,
     simulate_traffic_with_cache,
 };
 use serde::Serialize;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 const J_PER_KWH: f64 = 3.6e6;
@@ -485,31 +486,45 @@ fn train_graph(run: &StudyRun) -> Chart {
         "time (h)",
         "line chainage (km)",
     );
-    for pattern in &run.study.timetable.patterns {
-        let mut samples: Vec<_> = run
-            .result
-            .trajectory
-            .iter()
-            .filter(|t| {
-                t.service
-                    .rsplit_once('-')
-                    .is_some_and(|(p, _)| p == pattern.id)
-            })
-            .collect();
-        // Samples come in time order; a stable sort groups them by service.
-        samples.sort_by(|a, b| a.service.cmp(&b.service));
-        let mut points = Vec::new();
-        let mut last: Option<&str> = None;
-        for t in samples {
-            if last.is_some_and(|l| l != &*t.service) {
-                points.push((f64::NAN, f64::NAN));
-            }
-            last = Some(&t.service);
-            points.push((t.time_s / 3600.0, t.chainage_m / 1e3));
-        }
-        chart = chart.with_series(Series::line(pattern.id.clone(), points));
+    let patterns = run.study.timetable.patterns.iter().map(|p| p.id.as_str());
+    for (id, points) in train_graph_lines(&run.result.trajectory, patterns) {
+        chart = chart.with_series(Series::line(id.to_string(), points));
     }
     chart
+}
+
+/// Per pattern, the (h, km) points of its services: each service's samples in the
+/// trajectory's (time) order, the services in name order, a NaN point between two
+/// services. A service belongs to the pattern its id names before the last `-`. One
+/// pass over the samples and a sort of the services, not of the samples.
+fn train_graph_lines<'a>(
+    trajectory: &'a [TrajectorySample],
+    patterns: impl Iterator<Item = &'a str>,
+) -> Vec<(&'a str, Vec<(f64, f64)>)> {
+    let mut by_service: HashMap<&str, Vec<(f64, f64)>> = HashMap::new();
+    for t in trajectory {
+        by_service
+            .entry(&t.service)
+            .or_default()
+            .push((t.time_s / 3600.0, t.chainage_m / 1e3));
+    }
+    let mut services: Vec<(&str, Vec<(f64, f64)>)> = by_service.into_iter().collect();
+    services.sort_unstable_by(|a, b| a.0.cmp(b.0));
+    patterns
+        .map(|pattern| {
+            let mut points = Vec::new();
+            let of_pattern = services
+                .iter()
+                .filter(|(id, _)| id.rsplit_once('-').is_some_and(|(p, _)| p == pattern));
+            for (_, service_points) in of_pattern {
+                if !points.is_empty() {
+                    points.push((f64::NAN, f64::NAN));
+                }
+                points.extend_from_slice(service_points);
+            }
+            (pattern, points)
+        })
+        .collect()
 }
 
 /// The summary as a compact table for the terminal.
@@ -567,6 +582,52 @@ pub fn format_study_summary(s: &StudySummary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The train graph groups samples by service (name order, time order within), with
+    /// a NaN point between services, by the pattern before the id's last `-`.
+    #[test]
+    fn train_graph_lines_group_services_in_name_order() {
+        let sample = |time_s: f64, service: &str, chainage_m: f64| TrajectorySample {
+            time_s,
+            service: service.into(),
+            track: "UP1".into(),
+            chainage_m,
+            rear_track: "UP1".into(),
+            rear_chainage_m: chainage_m,
+            route_m: chainage_m,
+            speed_ms: 0.0,
+            mode: "coast",
+            electrical_power_w: 0.0,
+            authority_route_m: None,
+            braking_for_authority: false,
+            stopping_distance_m: 0.0,
+        };
+        let trajectory = [
+            sample(3600.0, "UP-2", 1000.0),
+            sample(3600.0, "UP-X-1", 500.0),
+            sample(3600.0, "UP-10", 3000.0),
+            sample(7200.0, "UP-2", 2000.0),
+            sample(7200.0, "UP-10", 4000.0),
+            sample(7200.0, "DN-1", 9000.0),
+        ];
+        let lines = train_graph_lines(&trajectory, ["UP", "DN", "UP-X", "EMPTY"].into_iter());
+        let text: Vec<(&str, String)> = lines
+            .iter()
+            .map(|(id, points)| (*id, format!("{points:?}")))
+            .collect();
+        assert_eq!(
+            text,
+            [
+                (
+                    "UP",
+                    "[(1.0, 3.0), (2.0, 4.0), (NaN, NaN), (1.0, 1.0), (2.0, 2.0)]".into()
+                ),
+                ("DN", "[(2.0, 9.0)]".into()),
+                ("UP-X", "[(1.0, 0.5)]".into()),
+                ("EMPTY", "[]".into()),
+            ]
+        );
+    }
 
     /// A `Clock` cell holds `clock`'s text, for times past midnight, negative ones and
     /// the extremes of the rounding.
