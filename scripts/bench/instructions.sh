@@ -6,6 +6,8 @@
 #   scripts/bench/instructions.sh             the power-flow steps, the dynamics step and
 #                                             the reference study's peak hours
 #   scripts/bench/instructions.sh --no-peak   without the peak hours (about 2 minutes less)
+#   scripts/bench/instructions.sh --day       also the whole reference day (about 2 minutes
+#                                             more: 20 G instructions under callgrind)
 #
 # Prints the instructions of one timed iteration of the power-flow step benches (one
 # step) and of `dynamics_step` (one train's run), and of the whole run of `railflow run`
@@ -14,7 +16,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 peak=1
-[[ "${1:-}" == "--no-peak" ]] && peak=0
+day=0
+for arg in "$@"; do
+    case "$arg" in
+    --no-peak) peak=0 ;;
+    --day) day=1 ;;
+    *) echo "unknown option $arg (--no-peak, --day)" >&2; exit 2 ;;
+    esac
+done
 command -v valgrind >/dev/null || { echo "valgrind not found (apt-get install valgrind)" >&2; exit 1; }
 command -v python3 >/dev/null || { echo "python3 not found" >&2; exit 1; }
 
@@ -67,4 +76,12 @@ EOF
         target/release/railflow run "$work/peak.json" --out "$work/out" >/dev/null 2>"$work/peak.log"
     total=$(sed -n 's/.*Collected : \([0-9]*\)/\1/p' "$work/peak.log")
     printf '%-34s %s\n' "peak hours 07:00-09:00" "$(python3 -c "print(f'{$total:,} (whole run)')")"
+fi
+
+if [[ $day == 1 ]]; then
+    cargo build --release --quiet
+    RAYON_NUM_THREADS=1 valgrind --tool=callgrind --callgrind-out-file="$work/cg.day" \
+        target/release/railflow run studies/metro_day.json --out "$work/out-day" >/dev/null 2>"$work/day.log"
+    total=$(sed -n 's/.*Collected : \([0-9]*\)/\1/p' "$work/day.log")
+    printf '%-34s %s\n' "the reference day" "$(python3 -c "print(f'{$total:,} (whole run)')")"
 fi
