@@ -58,6 +58,15 @@ for b in line_20km_40_trains line_100km_200_trains metro_line_32_trains; do
 done
 count "dynamics_step (a run of 164 steps)" "$simulation" "dynamics_step"
 
+# Instructions of a whole `railflow run` of STUDY on one thread.
+whole_run() { # NAME STUDY
+    RAYON_NUM_THREADS=1 valgrind --tool=callgrind --callgrind-out-file="$work/cg.run" \
+        target/release/railflow run "$2" --out "$work/out" >/dev/null 2>"$work/run.log"
+    local total
+    total=$(sed -n 's/.*Collected : \([0-9]*\)/\1/p' "$work/run.log")
+    printf '%-34s %s\n' "$1" "$(python3 -c "print(f'{$total:,} (whole run)')")"
+}
+
 if [[ $peak == 1 ]]; then
     cargo build --release --quiet
     python3 - "$work/peak.json" <<'EOF'
@@ -72,16 +81,10 @@ s.pop("$schema", None)
 s["start"], s["end"] = "07:00:00", "09:00:00"
 json.dump(s, open(sys.argv[1], "w"))
 EOF
-    RAYON_NUM_THREADS=1 valgrind --tool=callgrind --callgrind-out-file="$work/cg.peak" \
-        target/release/railflow run "$work/peak.json" --out "$work/out" >/dev/null 2>"$work/peak.log"
-    total=$(sed -n 's/.*Collected : \([0-9]*\)/\1/p' "$work/peak.log")
-    printf '%-34s %s\n' "peak hours 07:00-09:00" "$(python3 -c "print(f'{$total:,} (whole run)')")"
+    whole_run "peak hours 07:00-09:00" "$work/peak.json"
 fi
 
 if [[ $day == 1 ]]; then
     cargo build --release --quiet
-    RAYON_NUM_THREADS=1 valgrind --tool=callgrind --callgrind-out-file="$work/cg.day" \
-        target/release/railflow run studies/metro_day.json --out "$work/out-day" >/dev/null 2>"$work/day.log"
-    total=$(sed -n 's/.*Collected : \([0-9]*\)/\1/p' "$work/day.log")
-    printf '%-34s %s\n' "the reference day" "$(python3 -c "print(f'{$total:,} (whole run)')")"
+    whole_run "the reference day" studies/metro_day.json
 fi
