@@ -509,8 +509,22 @@ impl<'a> Builder<'a> {
             .ok_or_else(|| SupplyError::UnknownTrack(id.to_owned()))
     }
 
-    /// Adds a fixed point on `track` at `chainage_m` and returns it.
+    /// Adds a fixed point on `track` at `chainage_m` and returns it. An unsplit point
+    /// at the chainage of an unsplit point already there (a track end, a feeder, a tie,
+    /// a bridged insulator) is that point: a paralleling post and a cross-bond at one
+    /// chainage tie the same cross-section, not two cross-sections a
+    /// [`MIN_SEGMENT_M`] apart.
     fn point(&mut self, track: usize, chainage_m: f64, split: bool) -> ChainPoint {
+        let unsplit = |p: &&ChainPoint| p.contact_low == p.contact_high;
+        if !split
+            && let Some(&p) = self.chains[track]
+                .points
+                .iter()
+                .filter(unsplit)
+                .find(|p| p.chainage_m == chainage_m)
+        {
+            return p;
+        }
         let at = format!("{} {chainage_m} m", self.net.tracks[track].id);
         let contact_low = if split {
             self.node(format!("{at} contact line, low side of insulator"))

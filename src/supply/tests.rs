@@ -157,11 +157,16 @@ fn trains_at_the_same_point_and_at_feeders_share_the_load() {
 /// Double track (UP increasing, DN decreasing, same chainage) with substations at 0 and
 /// 4000 m feeding both tracks, and `ties` (a JSON array) between them.
 fn double_track(ties: &str) -> Network {
+    double_track_with_cables(ties, "")
+}
+
+/// [`double_track`] with `cables` (e.g. `"cable_ohm": 0.003, `) spliced into each feeder.
+fn double_track_with_cables(ties: &str, cables: &str) -> Network {
     let sub = |id: &str, x: f64| {
         format!(
             r#"{{"id": "{id}", "supply": {{"diode": {{"no_load_v": 1650, "internal_resistance_ohm": 0.03}}}},
-               "feeders": [{{"id": "{id}-U", "track": "U", "chainage_m": {x}}},
-                           {{"id": "{id}-D", "track": "D", "chainage_m": {x}}}]}}"#
+               "feeders": [{{"id": "{id}-U", {cables} "track": "U", "chainage_m": {x}}},
+                           {{"id": "{id}-D", {cables} "track": "D", "chainage_m": {x}}}]}}"#
         )
     };
     let text = format!(
@@ -212,6 +217,72 @@ fn a_paralleling_post_raises_the_voltage_of_a_train_between_substations() {
         "{} vs {v}",
         without.trains[0].voltage_v
     );
+}
+
+/// Regression: a paralleling post and a cross-bond at one chainage made two chain
+/// points a `MIN_SEGMENT_M` apart (two extra nodes per track and a metre of conductor
+/// that is not there), so the contact tie and the rail tie were different
+/// cross-sections. Now they are one point; every contact resistance here is 1.5 times
+/// its rail counterpart, so the contact and rail currents mirror each other and the
+/// network is exactly its loop (contact + rail) network: the train's voltage is
+/// (E + sqrt(E^2 - 4 Z P)) / 2 with Z the loop network's Thevenin resistance at it.
+#[test]
+fn a_paralleling_post_and_a_cross_bond_at_one_chainage_are_one_cross_section() {
+    let ties = r#"[{"id": "PP", "kind": "paralleling_post", "resistance_ohm": 0.0015,
+                    "between": [{"track": "U", "chainage_m": 2000}, {"track": "D", "chainage_m": 2000}]},
+                   {"id": "CB", "kind": "cross_bond", "resistance_ohm": 0.001,
+                    "between": [{"track": "U", "chainage_m": 2000}, {"track": "D", "chainage_m": 2000}]}]"#;
+    let net = double_track_with_cables(ties, r#""cable_ohm": 0.003, "return_cable_ohm": 0.002,"#);
+    let mut sys = SupplySystem::new(&net, &[]).unwrap();
+    // Per track: its two end points (with the feeders at 0 and 4000 m) and one tie
+    // point, two nodes each; two nodes per substation.
+    assert_eq!(sys.base_node_count(), 2 * 3 * 2 + 2 * 2);
+    let p = 3.0e6;
+    let sol = solve(
+        &mut sys,
+        &[TrainAt {
+            track: 0,
+            ..train(3000.0, p)
+        }],
+    );
+    // Loop network: 0 = S1, 1 = U at 2000 m, 2 = D at 2000 m, 3 = the train (U at
+    // 3000 m), 4 = S2; the substations' EMFs shorted behind Rs.
+    let (r, feeder, tie, rs) = (LOOP_OHM_PER_M, 0.005, 0.0025, 0.03);
+    let edges = [
+        (0, 1, feeder + 2000.0 * r),
+        (0, 2, feeder + 2000.0 * r),
+        (1, 2, tie),
+        (1, 3, 1000.0 * r),
+        (3, 4, 1000.0 * r + feeder),
+        (2, 4, 2000.0 * r + feeder),
+    ];
+    let mut g = [[0.0f64; 6]; 5]; // conductances and the right-hand side (1 A into the train)
+    for (a, b, ohm) in edges {
+        g[a][a] += 1.0 / ohm;
+        g[b][b] += 1.0 / ohm;
+        g[a][b] -= 1.0 / ohm;
+        g[b][a] -= 1.0 / ohm;
+    }
+    g[0][0] += 1.0 / rs;
+    g[4][4] += 1.0 / rs;
+    g[3][5] = 1.0;
+    for k in 0..5 {
+        let pivot = g[k];
+        for row in g.iter_mut().skip(k + 1) {
+            let m = row[k] / pivot[k];
+            for (a, b) in row.iter_mut().zip(pivot).skip(k) {
+                *a -= m * b;
+            }
+        }
+    }
+    let mut x = [0.0f64; 5];
+    for k in (0..5).rev() {
+        x[k] = (g[k][5] - (k + 1..5).map(|j| g[k][j] * x[j]).sum::<f64>()) / g[k][k];
+    }
+    let (e, z) = (1650.0, x[3]);
+    let v = (e + (e * e - 4.0 * z * p).sqrt()) / 2.0;
+    let got = sol.trains[0].voltage_v;
+    assert!(close(got, v, 1e-8), "{got} vs {v}");
 }
 
 #[test]
