@@ -15,7 +15,7 @@
 //! Series: trains on 20 km (20, 100, 400), line length at 2 trains per km (20, 100,
 //! 500, 1000, 2000 km), and the linear solvers (structured, faer sparse, dense) on 40 trains.
 //! `metro_line_32_trains` runs the reference study's own network instead (assembled by
-//! the simulation's `SupplySystem`: feeder and return cables, paralleling posts, 139
+//! the simulation's `SupplySystem`: feeder and return cables, paralleling posts, 103
 //! junctions against the bench line's 18 on 20 km), whose junction level is most of
 //! the reference day's power flow.
 //!
@@ -166,7 +166,7 @@ impl Scenario {
 
     /// The reference study's network (`networks/metro_line_1500v.json`, built by the
     /// simulation's own `SupplySystem`: 10 substations with feeder and return cables,
-    /// 18 ties, 139 junctions) with `n_trains` spread over its four main tracks, moving
+    /// 18 ties at 9 cross-sections, 103 junctions) with `n_trains` spread over its four main tracks, moving
     /// and drawing as on the bench line (no `*_with_build` variant).
     fn metro(n_trains: usize) -> Self {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("networks/metro_line_1500v.json");

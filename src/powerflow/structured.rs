@@ -24,7 +24,7 @@
 //!   reaches, as one contiguous slice (a variable-band LDL^T; fill never leaves the
 //!   envelope, so it follows from the stamps without a symbolic factorisation). The
 //!   breadth-first order along a line makes the envelope exactly the fill (each pivot's
-//!   neighbours are the next few steps: on the reference line 139 junctions, 5 on
+//!   neighbours are the next few steps: on the reference line 103 junctions, 5 on
 //!   average), so the kernel does the same arithmetic as a sparse elimination without
 //!   its indirection; the ladders are eliminated first and add their Schur complements
 //!   to it. A non-symmetric matrix works on a small dense *front* of at most [`CAP`]
