@@ -64,6 +64,9 @@ fn one_train_between_two_substations_matches_the_closed_form() {
     // domain.md section 3: R1 = Rs + r x, R2 = Rs + r (L - x), Rth = R1 R2 / (R1 + R2),
     // V = (E + sqrt(E^2 - 4 Rth P)) / 2, I_k = (E - V) / R_k.
     let mut sys = SupplySystem::new(&single_track(&two_diodes(), ""), &[]).unwrap();
+    // The feeders at 0 and 4000 m are the track ends' points (contact and rail each),
+    // not two more points 1 m inside them; two nodes per substation.
+    assert_eq!(sys.base_node_count(), 2 * 2 + 2 * 2);
     for (x, p) in [(1000.0, 3.0e6), (2000.0, 4.0e6), (3700.0, 1.0e6)] {
         let sol = solve(&mut sys, &[train(x, p)]);
         let (e, r1, r2) = (
