@@ -7,7 +7,7 @@
 //! kinks of the effort curves, the end of the brake build-up, and the stop itself. Between
 //! events the right-hand side is smooth, so results converge as O(h^4) in the step.
 
-use super::params::{TrainParams, running_resistance_n};
+use super::params::{TrainParams, all_kinks, running_resistance_n};
 use super::track::TrackLookup;
 use serde::Serialize;
 use std::cell::Cell;
@@ -239,6 +239,9 @@ pub struct TrainMotion<'a> {
     track: &'a TrackLookup,
     plan: DrivingPlan,
     breakpoints: Vec<f64>,
+    /// Speeds where the laws of a command have a kink ([`TrainMotion::kinks_of`]).
+    traction_kinks: Vec<f64>,
+    braking_kinks: Vec<f64>,
     speed_kinks: Vec<f64>,
     /// Speed drops ahead, then the stop, then the movement authority (the last entry, at
     /// +inf when unrestricted).
@@ -524,11 +527,15 @@ impl<'a> TrainMotion<'a> {
         };
         let mut y = [0.0; N_STATE];
         y[0] = start_m;
+        let (traction_kinks, braking_kinks) =
+            (params.traction_kinks_ms(), params.braking_kinks_ms());
         let mut motion = Self {
             params,
             track,
             breakpoints: track.breakpoints(params.length_m),
-            speed_kinks: params.speed_kinks_ms(),
+            speed_kinks: all_kinks(&traction_kinks, &braking_kinks),
+            traction_kinks,
+            braking_kinks,
             targets,
             plan,
             time_s: start_s,
@@ -1035,6 +1042,21 @@ impl<'a> TrainMotion<'a> {
         i
     }
 
+    /// The speeds where a law that `control` uses has a kink: crossing one is an event
+    /// (each substep integrates smooth forces), crossing another is not. Traction uses the
+    /// effort curve and the motoring efficiency; the brake build-up the electric brake
+    /// and the regenerating efficiency; holding a speed and braking to a deceleration may
+    /// use either (traction where the resistance exceeds the braking asked for); coasting
+    /// and standing use neither.
+    fn kinks_of(&self, control: Control) -> &[f64] {
+        match control {
+            Control::Traction => &self.traction_kinks,
+            Control::BrakeBuildUp { .. } => &self.braking_kinks,
+            Control::Hold | Control::BrakeTo { .. } => &self.speed_kinks,
+            Control::Coast | Control::Stopped => &[],
+        }
+    }
+
     fn events(&self) -> Events {
         let (s, v) = (self.y[0], self.y[1]);
         let next_breakpoint_m = self
@@ -1042,14 +1064,13 @@ impl<'a> TrainMotion<'a> {
             .get(self.next_breakpoint_index(s))
             .copied()
             .unwrap_or(f64::INFINITY);
-        let kink_above_ms = self
-            .speed_kinks
+        let kinks = self.kinks_of(self.control);
+        let kink_above_ms = kinks
             .iter()
             .copied()
             .find(|&k| k > v + SPEED_TOL_MS)
             .unwrap_or(f64::INFINITY);
-        let kink_below_ms = self
-            .speed_kinks
+        let kink_below_ms = kinks
             .iter()
             .rev()
             .copied()
@@ -1606,11 +1627,12 @@ mod tests {
             coast_from_m,
             remotor_below_ms: 0.0,
         };
-        // Speed event: the electric brake's fade-out end (3 km/h) is the first speed kink
-        // above rest, reached at v / a.
+        // Speed event: the effort curve's base speed (35 km/h) is the first kink of the
+        // traction laws above rest, reached at v / a; the electric brake's fade (3 and
+        // 8 km/h, crossed in the first 2.6 s) is not an event under traction.
         let m = TrainMotion::new(&p, &t, 100.0, 5.0, plan(None));
-        let kink = p.electric_fade_end_ms;
-        let (tau, y) = located_event(&m, 2.0);
+        let kink = p.traction_base_speed_ms;
+        let (tau, y) = located_event(&m, 12.0);
         let exact = kink / a;
         assert!(
             tau >= exact - 1e-12 && tau - exact <= EVENT_TIME_TOL_S,
@@ -1630,6 +1652,39 @@ mod tests {
         );
         assert!(y[0] >= 100.3 && y[0] - 100.3 < 1e-9);
         assert!((y[1] - a * tau).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_command_watches_only_the_kinks_of_the_laws_it_uses() {
+        let (p, t) = constant_acceleration_train();
+        let plan = DrivingPlan {
+            stop_m: 2500.0,
+            coast_from_m: None,
+            remotor_below_ms: 0.0,
+        };
+        let m = TrainMotion::new(&p, &t, 100.0, 5.0, plan);
+        let kmh = |v: f64| v / 3.6;
+        // Effort curve: 35 and 70 km/h; electric brake: fade 3 to 8 km/h, base speed
+        // 50 km/h; constant efficiencies.
+        let traction = [kmh(35.0), kmh(70.0)];
+        let braking = [kmh(3.0), kmh(8.0), kmh(50.0)];
+        let either = [kmh(3.0), kmh(8.0), kmh(35.0), kmh(50.0), kmh(70.0)];
+        assert_eq!(m.kinks_of(Control::Traction), traction);
+        assert_eq!(
+            m.kinks_of(Control::BrakeBuildUp { started_s: 0.0 }),
+            braking
+        );
+        assert_eq!(m.kinks_of(Control::Hold), either);
+        assert_eq!(m.kinks_of(Control::BrakeTo { decel: 0.5 }), either);
+        assert!(m.kinks_of(Control::Coast).is_empty());
+        assert!(m.kinks_of(Control::Stopped).is_empty());
+        // From rest under traction the fade's kinks are not events: none in 3 s.
+        let (control, seg) = (m.control, m.segment_at(m.y[0]));
+        assert_eq!(control, Control::Traction);
+        let k1 = m.derivative(control, seg, m.time_s, &m.y);
+        let y_end = m.rk4(control, seg, m.time_s, &m.y, &k1, 3.0);
+        assert!(y_end[1] > kmh(8.0));
+        assert!(m.event_value(&m.events(), m.time_s + 3.0, &y_end) < 0.0);
     }
 
     fn seed_emu_on_level_track() -> (TrainParams, TrackLookup) {

@@ -227,23 +227,45 @@ impl TrainParams {
         envelope * fade
     }
 
-    /// Speeds where force or efficiency laws have a kink; the integrator treats crossings
-    /// as events so that every substep is smooth.
-    pub fn speed_kinks_ms(&self) -> Vec<f64> {
+    /// Speeds where the traction laws have a kink: the effort curve's base speed and the
+    /// end of its constant-power region, the motoring efficiency table's points.
+    pub fn traction_kinks_ms(&self) -> Vec<f64> {
+        let mut kinks = vec![self.traction_base_speed_ms];
+        kinks.extend(self.constant_power_end_ms);
+        kinks.extend(self.motoring_efficiency.kinks_ms());
+        sorted_kinks(kinks)
+    }
+
+    /// Speeds where the braking laws have a kink: the electric brake's base speed, the
+    /// start and end of its fade, the regenerating efficiency table's points.
+    pub fn braking_kinks_ms(&self) -> Vec<f64> {
         let mut kinks = vec![
-            self.traction_base_speed_ms,
             self.electric_brake_base_speed_ms,
             self.electric_fade_start_ms,
             self.electric_fade_end_ms,
         ];
-        kinks.extend(self.constant_power_end_ms);
-        kinks.extend(self.motoring_efficiency.kinks_ms());
         kinks.extend(self.regenerating_efficiency.kinks_ms());
-        kinks.retain(|v| *v > 0.0);
-        kinks.sort_by(f64::total_cmp);
-        kinks.dedup();
-        kinks
+        sorted_kinks(kinks)
     }
+
+    /// Speeds where any force or efficiency law has a kink: [`TrainParams::traction_kinks_ms`]
+    /// and [`TrainParams::braking_kinks_ms`] together.
+    pub fn speed_kinks_ms(&self) -> Vec<f64> {
+        all_kinks(&self.traction_kinks_ms(), &self.braking_kinks_ms())
+    }
+}
+
+/// The kinks of either list, sorted, without repeats.
+pub(crate) fn all_kinks(traction: &[f64], braking: &[f64]) -> Vec<f64> {
+    sorted_kinks([traction, braking].concat())
+}
+
+/// The positive speeds of `kinks`, sorted, without repeats.
+fn sorted_kinks(mut kinks: Vec<f64>) -> Vec<f64> {
+    kinks.retain(|v| *v > 0.0);
+    kinks.sort_by(f64::total_cmp);
+    kinks.dedup();
+    kinks
 }
 
 #[cfg(test)]
