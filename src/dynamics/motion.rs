@@ -282,6 +282,8 @@ pub struct TrainMotion<'a> {
     /// fixed per train.
     mass_effective_kg: f64,
     running_resistance_si: [f64; 3],
+    /// `running_resistance_si` does not fall with speed (`r1, r2 >= 0`).
+    resistance_rises_with_speed: bool,
     /// `1 / mass_effective_kg`: the RK4 stages multiply by it (a division there lies on
     /// the chain from each stage's speed to the next).
     inv_mass_effective_per_kg: f64,
@@ -557,6 +559,10 @@ impl<'a> TrainMotion<'a> {
             onset_bound_params: onset_bound_params(params),
             mass_effective_kg: params.mass_effective_kg(),
             running_resistance_si: params.running_resistance_si(),
+            resistance_rises_with_speed: {
+                let [_, r1, r2] = params.running_resistance_si();
+                r1 >= 0.0 && r2 >= 0.0
+            },
             inv_mass_effective_per_kg: 1.0 / params.mass_effective_kg(),
         };
         motion.decide();
@@ -1042,16 +1048,30 @@ impl<'a> TrainMotion<'a> {
         i
     }
 
-    /// The speeds where a law that `control` uses has a kink: crossing one is an event
-    /// (each substep integrates smooth forces), crossing another is not. Traction uses the
-    /// effort curve and the motoring efficiency; the brake build-up the electric brake
-    /// and the regenerating efficiency; holding a speed and braking to a deceleration may
-    /// use either (traction where the resistance exceeds the braking asked for); coasting
-    /// and standing use neither.
-    fn kinks_of(&self, control: Control) -> &[f64] {
+    /// The speeds where a law that `control` uses from speed `v` on `seg` has a kink:
+    /// crossing one is an event (each substep integrates smooth forces), crossing another
+    /// is not. Traction uses the effort curve and the motoring efficiency; the brake
+    /// build-up the electric brake and the regenerating efficiency; holding a speed uses
+    /// either, and so does braking to a deceleration, which needs traction where the
+    /// resistance exceeds the braking asked for (`m decel - R < 0`). With that demand not
+    /// negative at the start, `decel >= 0` and a running resistance that does not fall
+    /// with speed it brakes for the whole substep: the speed falls at `decel`, so `R`
+    /// falls and the demand rises. Coasting and standing use neither.
+    fn kinks_of(&self, control: Control, seg: Segment, v: f64) -> &[f64] {
         match control {
             Control::Traction => &self.traction_kinks,
             Control::BrakeBuildUp { .. } => &self.braking_kinks,
+            Control::BrakeTo { decel }
+                if decel >= 0.0
+                    && self.resistance_rises_with_speed
+                    && self.mass_effective_kg * decel
+                        - self
+                            .raw_forces_at(control, seg, self.time_s, v)
+                            .resistance_n()
+                        >= 0.0 =>
+            {
+                &self.braking_kinks
+            }
             Control::Hold | Control::BrakeTo { .. } => &self.speed_kinks,
             Control::Coast | Control::Stopped => &[],
         }
@@ -1064,7 +1084,7 @@ impl<'a> TrainMotion<'a> {
             .get(self.next_breakpoint_index(s))
             .copied()
             .unwrap_or(f64::INFINITY);
-        let kinks = self.kinks_of(self.control);
+        let kinks = self.kinks_of(self.control, self.segment_at(s), v);
         let kink_above_ms = kinks
             .iter()
             .copied()
@@ -1669,15 +1689,45 @@ mod tests {
         let traction = [kmh(35.0), kmh(70.0)];
         let braking = [kmh(3.0), kmh(8.0), kmh(50.0)];
         let either = [kmh(3.0), kmh(8.0), kmh(35.0), kmh(50.0), kmh(70.0)];
-        assert_eq!(m.kinks_of(Control::Traction), traction);
+        let (seg, v) = (m.segment_at(m.y[0]), kmh(60.0));
+        let kinks = |m: &TrainMotion, control| m.kinks_of(control, seg, v).to_vec();
+        assert_eq!(kinks(&m, Control::Traction), traction);
+        assert_eq!(kinks(&m, Control::BrakeBuildUp { started_s: 0.0 }), braking);
+        assert_eq!(kinks(&m, Control::Hold), either);
+        assert!(kinks(&m, Control::Coast).is_empty());
+        assert!(kinks(&m, Control::Stopped).is_empty());
+        // Braking to a deceleration on level track without resistance: the demand
+        // m decel is not negative for decel >= 0; below zero it may need traction.
+        assert_eq!(kinks(&m, Control::BrakeTo { decel: 0.5 }), braking);
+        assert_eq!(kinks(&m, Control::BrakeTo { decel: 0.0 }), braking);
+        assert_eq!(kinks(&m, Control::BrakeTo { decel: -0.1 }), either);
+        // Up 20 per mille the gradient (196 N) exceeds m decel (114 N) at 0.1 m/s^2.
+        let uphill = TrackLookup::new(
+            &serde_json::from_str(
+                r#"{"name": "up", "end_m": 3000, "line_speed_kmh": 100,
+                    "gradients": [{"from_m": 0, "to_m": 3000, "per_mille": 20}]}"#,
+            )
+            .unwrap(),
+        );
+        let plan = m.plan.clone();
+        let up = TrainMotion::new(&p, &uphill, 100.0, 5.0, plan.clone());
+        let up_seg = up.segment_at(up.y[0]);
+        let demand = |decel: f64| up.mass_effective_kg * decel - up_seg.gradient_resistance_n;
+        assert!(demand(0.1) < 0.0 && demand(0.2) > 0.0);
         assert_eq!(
-            m.kinks_of(Control::BrakeBuildUp { started_s: 0.0 }),
+            up.kinks_of(Control::BrakeTo { decel: 0.1 }, up_seg, v),
+            either
+        );
+        assert_eq!(
+            up.kinks_of(Control::BrakeTo { decel: 0.2 }, up_seg, v),
             braking
         );
-        assert_eq!(m.kinks_of(Control::Hold), either);
-        assert_eq!(m.kinks_of(Control::BrakeTo { decel: 0.5 }), either);
-        assert!(m.kinks_of(Control::Coast).is_empty());
-        assert!(m.kinks_of(Control::Stopped).is_empty());
+        // A running resistance that falls with speed: the demand may fall as the train
+        // slows, so braking to a deceleration watches both.
+        let mut falling = p.clone();
+        falling.davis_kgf_per_t = [0.0, -0.001, 0.0];
+        let m2 = TrainMotion::new(&falling, &t, 100.0, 5.0, plan);
+        assert_eq!(kinks(&m2, Control::BrakeTo { decel: 0.5 }), either);
         // From rest under traction the fade's kinks are not events: none in 3 s.
         let (control, seg) = (m.control, m.segment_at(m.y[0]));
         assert_eq!(control, Control::Traction);
