@@ -531,6 +531,8 @@ impl<'a> TrainMotion<'a> {
         y[0] = start_m;
         let (traction_kinks, braking_kinks) =
             (params.traction_kinks_ms(), params.braking_kinks_ms());
+        let running_resistance_si = params.running_resistance_si();
+        let [_, r1, r2] = running_resistance_si;
         let mut motion = Self {
             params,
             track,
@@ -558,11 +560,8 @@ impl<'a> TrainMotion<'a> {
             sorted_targets,
             onset_bound_params: onset_bound_params(params),
             mass_effective_kg: params.mass_effective_kg(),
-            running_resistance_si: params.running_resistance_si(),
-            resistance_rises_with_speed: {
-                let [_, r1, r2] = params.running_resistance_si();
-                r1 >= 0.0 && r2 >= 0.0
-            },
+            running_resistance_si,
+            resistance_rises_with_speed: r1 >= 0.0 && r2 >= 0.0,
             inv_mass_effective_per_kg: 1.0 / params.mass_effective_kg(),
         };
         motion.decide();
