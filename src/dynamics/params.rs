@@ -247,15 +247,11 @@ impl TrainParams {
         kinks.extend(self.regenerating_efficiency.kinks_ms());
         sorted_kinks(kinks)
     }
-
-    /// Speeds where any force or efficiency law has a kink: [`TrainParams::traction_kinks_ms`]
-    /// and [`TrainParams::braking_kinks_ms`] together.
-    pub fn speed_kinks_ms(&self) -> Vec<f64> {
-        all_kinks(&self.traction_kinks_ms(), &self.braking_kinks_ms())
-    }
 }
 
-/// The kinks of either list, sorted, without repeats.
+/// Speeds where any force or efficiency law has a kink: the kinks of either list
+/// ([`TrainParams::traction_kinks_ms`], [`TrainParams::braking_kinks_ms`]), sorted,
+/// without repeats.
 pub(crate) fn all_kinks(traction: &[f64], braking: &[f64]) -> Vec<f64> {
     sorted_kinks([traction, braking].concat())
 }
