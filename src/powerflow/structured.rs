@@ -156,6 +156,9 @@ struct Ladder {
     ends: [u32; 4],
     /// Conductors from the last pair to B (contact, rail).
     close: [u32; 2],
+    /// The conductor it was entered by: `find_ladders` meets the ladders in the order
+    /// of their entries (see [`StructuredLu::patch_ladders`]).
+    entry: u32,
 }
 
 /// One pair of a ladder: nodes (contact-side, rail-side), the conductors from the
@@ -242,8 +245,8 @@ pub(crate) struct StructuredLu {
     adj: Vec<u32>,
     /// Incidences of each node (see [`NodeInfo`]).
     node: Vec<NodeInfo>,
-    /// After `find_ladders`: exactly the ladder nodes; `junction_level` then marks the
-    /// nodes it orders.
+    /// Exactly the ladder nodes between analyses (`junction_order` marks the nodes it
+    /// orders, then clears them again).
     visited: Vec<bool>,
     ladder_done: Vec<bool>,
     /// Ladders at each node (CSR), for the junction-level order.
@@ -328,7 +331,39 @@ pub(crate) struct StructuredLu {
     pub analyses: u64,
     /// Statistics: analyses whose junction level came from the cache.
     pub junction_levels_reused: u64,
+    /// Statistics: analyses that patched the last one's ladders (`patch_ladders`), and
+    /// those of them that patched the junction level's key too.
+    pub ladder_patches: u64,
+    pub level_keys_patched: u64,
+    // --- `patch_ladders` scratch ---
+    /// Conductors whose terminals changed.
+    changed: Vec<u32>,
+    /// (node, conductor, added) for each terminal a changed conductor left or joined.
+    incidence_changes: Vec<(u32, u32, bool)>,
+    /// Nodes at a changed conductor, then the nodes whose ladders are looked for again.
+    region: Vec<u32>,
+    /// Per node: the patch (`patch_gen`) that put it in the region, and the one that
+    /// took it out of a ladder.
+    region_gen: Vec<u32>,
+    was_gen: Vec<u32>,
+    patch_gen: u32,
+    /// Per node: the entry of its ladder ([`NONE`] outside ladders).
+    ladder_of: Vec<u32>,
+    /// Entries of the ladders a patch takes out.
+    gone: Vec<u32>,
+    /// Entry candidates of the region's ladders.
+    entries: Vec<u32>,
+    patch_ladders: Vec<Ladder>,
+    patch_new: Vec<Ladder>,
+    patch_pairs: Vec<Pair>,
 }
+
+/// On the bench lines a patch costs about 1 k instructions per changed conductor, an
+/// analysis from scratch about 12 k at 98 nodes and 100 k at 482: beyond
+/// `8 + elements / PATCH_ELEMENTS_PER_CHANGE` changed conductors (a train that wrapped
+/// round a bench line, a train that joined a chain) the analysis starts from scratch
+/// (a change per 16 elements measured best against at most 16 or 64 changes).
+const PATCH_ELEMENTS_PER_CHANGE: usize = 16;
 
 /// The analysis of a [`StructuredLu`], borrowed field by field.
 macro_rules! analysis {
@@ -371,12 +406,19 @@ impl StructuredLu {
     /// (symmetric matrices) or the front (others) would exceed [`CAP`] slots.
     pub fn analyse(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
         if !(self.analysed && self.key == *topo) {
+            let old = std::mem::take(&mut self.key);
+            let patched = if self.analysed {
+                self.patch_ladders(&old, topo)
+            } else {
+                None
+            };
+            self.key = old;
             self.key.clone_from(topo);
             self.analysed = true;
             self.factored = false;
             self.analyses += 1;
             let key = std::mem::take(&mut self.key);
-            self.too_wide = self.analyse_uncached(&key).is_err();
+            self.too_wide = self.analyse_uncached(&key, patched).is_err();
             self.key = key;
         }
         if self.too_wide {
@@ -386,14 +428,46 @@ impl StructuredLu {
         }
     }
 
-    fn analyse_uncached(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
-        self.node_info(topo);
-        self.find_ladders(topo);
+    /// The analysis of `topo`; `patched` as [`Self::patch_ladders`] returned (the node
+    /// incidences and the ladders already those of `topo` unless `None`).
+    fn analyse_uncached(
+        &mut self,
+        topo: &Topology,
+        patched: Option<bool>,
+    ) -> Result<(), NeedPivoting> {
+        if patched.is_none() {
+            self.node_info(topo);
+            self.find_ladders(topo);
+        }
         // Junction level: the elements outside ladders, the ladders' end junctions and
         // the junctions, which determine it. Unchanged while trains only move within
         // (or between) occupied sections.
-        let mut rkey = std::mem::take(&mut self.rkey_scratch);
-        rkey.clear();
+        let reuse = if patched == Some(true) {
+            // Only the ladders' ends can differ from the last key (`patch_ladders`):
+            // written over it in place.
+            self.level_keys_patched += 1;
+            let at = self.rkey_sep + 2 + 4 * topo.coupling.len();
+            let ends = &mut self.rkey[at..at + 4 * self.ladders.len()];
+            let mut same = true;
+            for (k, l) in ends.chunks_exact_mut(4).zip(&self.ladders) {
+                same &= *k == l.ends;
+                k.copy_from_slice(&l.ends);
+            }
+            same
+        } else {
+            let mut rkey = std::mem::take(&mut self.rkey_scratch);
+            rkey.clear();
+            self.junction_level_key(topo, &mut rkey);
+            let same = self.junction_level_ok.is_some() && rkey == self.rkey;
+            std::mem::swap(&mut self.rkey, &mut rkey);
+            self.rkey_scratch = rkey;
+            same
+        };
+        self.junction_level_from_key(topo, reuse)
+    }
+
+    /// The key of the junction level (`rkey`) from the node incidences and the ladders.
+    fn junction_level_key(&mut self, topo: &Topology, rkey: &mut Vec<u32>) {
         rkey.push(topo.node_count as u32);
         rkey.push(topo.reference as u32);
         let in_ladder = &self.visited[..];
@@ -418,9 +492,15 @@ impl StructuredLu {
             (0..topo.node_count as u32)
                 .filter(|&x| x as usize != r && self.node[x as usize].junction),
         );
-        let reuse = self.junction_level_ok.is_some() && rkey == self.rkey;
-        std::mem::swap(&mut self.rkey, &mut rkey);
-        self.rkey_scratch = rkey;
+    }
+
+    /// The rest of the analysis once the junction level's key is in `rkey` (`reuse`:
+    /// the same as the last analysis's).
+    fn junction_level_from_key(
+        &mut self,
+        topo: &Topology,
+        reuse: bool,
+    ) -> Result<(), NeedPivoting> {
         if !reuse {
             if topo.coupling.is_empty() {
                 // Symmetric: the scalar steps run on the envelope, no front to simulate.
@@ -541,19 +621,22 @@ impl StructuredLu {
             }
         }
         for &[a, b] in two[nb..lo].iter().chain(&two[hi..]) {
-            node[a as usize].junction = true;
-            node[b as usize].junction = true;
+            node[a as usize].fixed = true;
+            node[b as usize].fixed = true;
         }
         for &[ip, in_, op, on] in &topo.coupling {
             for x in [ip, in_, op, on] {
-                node[x as usize].junction = true;
+                node[x as usize].fixed = true;
             }
         }
         // A chain node without a train (the other conductor of a feeding or tie point)
         // is a junction too: the trains between two fixed points then form a ladder
         // whatever the points connect on either chain.
         for (i, d) in node.iter_mut().enumerate() {
-            d.junction |= d.bdeg != 2 || i == r || d.tdeg == 0;
+            d.junction = d.is_junction(i == r);
+            if d.bdeg > 2 {
+                d.be = [NONE; 2];
+            }
         }
     }
 
@@ -563,23 +646,285 @@ impl StructuredLu {
         reset(&mut self.visited, topo.node_count, false);
         self.ladders.clear();
         self.pairs.clear();
-        for &[a, b] in &topo.two[..topo.branches] {
-            let (ja, jb) = (
-                self.node[a as usize].junction,
-                self.node[b as usize].junction,
-            );
-            if ja != jb {
-                let (j, w) = if ja { (a, b) } else { (b, a) };
-                if !self.visited[w as usize] {
-                    self.ladder_from(topo, j as usize, w as usize);
+        for e in 0..topo.branches {
+            self.try_ladder_at(topo, e);
+        }
+        reset(&mut self.ladder_of, topo.node_count, NONE);
+        for l in &self.ladders {
+            for p in &self.pairs[l.p0 as usize..(l.p0 + l.n) as usize] {
+                for x in p.nodes {
+                    self.ladder_of[x as usize] = l.entry;
                 }
+            }
+        }
+    }
+
+    /// Brings the node incidences and the ladders of the last analysis (of `old`) to
+    /// those [`Self::node_info`] and [`Self::find_ladders`] compute for `topo`, by
+    /// redoing only the ladders near the conductors whose terminals changed (a train
+    /// that passed a fixed point or another train: a few conductors of one chain).
+    /// Returns `Some(true)` when the junction level's key can differ from the last one
+    /// only in the ladders' ends (the same conductors, couplings and junctions outside
+    /// the ladders, as many ladders), `Some(false)` when it must be built again, `None`
+    /// when the patch does not apply (the caller then analyses from scratch; the state
+    /// patched so far is all recomputed there).
+    ///
+    /// Exact, not approximate: `find_ladders` meets the conductors in order and starts
+    /// a ladder at the first conductor from a junction into it (its `entry`); a ladder
+    /// that succeeds from an entry depends only on the incidences of its own nodes
+    /// (which no other ladder touches: its nodes' conductors lead to its own pairs or
+    /// its end junctions), so the ladders away from the changes keep their pairs,
+    /// orientation and entry, and the list is the ladders sorted by entry.
+    fn patch_ladders(&mut self, old: &Topology, topo: &Topology) -> Option<bool> {
+        let (n, nb, r) = (topo.node_count, topo.branches, topo.reference);
+        let same_shape = old.node_count == n
+            && old.reference == r
+            && old.branches == nb
+            && old.free == topo.free
+            && old.two.len() == topo.two.len()
+            && old.coupling == topo.coupling
+            && nb <= topo.two.len()
+            && self.node.len() == n;
+        if !same_shape {
+            return None;
+        }
+        // The conductors that changed (no other element may).
+        self.changed.clear();
+        let max_changes = 8 + topo.two.len() / PATCH_ELEMENTS_PER_CHANGE;
+        const CHUNK: usize = 64;
+        for (c, (oc, tc)) in old
+            .two
+            .chunks(CHUNK)
+            .zip(topo.two.chunks(CHUNK))
+            .enumerate()
+        {
+            if oc != tc {
+                for (k, (o, t)) in oc.iter().zip(tc).enumerate() {
+                    let e = c * CHUNK + k;
+                    if o != t {
+                        if e >= nb || self.changed.len() == max_changes {
+                            return None;
+                        }
+                        self.changed.push(e as u32);
+                    }
+                }
+            }
+        }
+        // Incidences: a conductor leaves the terminals it no longer has and joins the
+        // new ones; each node's changes are applied together.
+        self.incidence_changes.clear();
+        let terminals = |[a, b]: [u32; 2]| if a != b { [a, b] } else { [NONE; 2] };
+        for &e in &self.changed {
+            let (was, is) = (
+                terminals(old.two[e as usize]),
+                terminals(topo.two[e as usize]),
+            );
+            for x in was.into_iter().filter(|&x| x != NONE && !is.contains(&x)) {
+                self.incidence_changes.push((x, e, false));
+            }
+            for x in is.into_iter().filter(|&x| x != NONE && !was.contains(&x)) {
+                self.incidence_changes.push((x, e, true));
+            }
+        }
+        self.incidence_changes.sort_unstable();
+        for group in self.incidence_changes.chunk_by(|p, q| p.0 == q.0) {
+            change_conductors(&mut self.node[group[0].0 as usize], group)?;
+        }
+        // The region: every terminal of a changed conductor, old or new (a node whose
+        // conductors are the same set may have a new neighbour).
+        self.region.clear();
+        for &e in &self.changed {
+            self.region.extend(old.two[e as usize]);
+            self.region.extend(topo.two[e as usize]);
+        }
+        let mut junctions_changed = false;
+        for &x in &self.region {
+            let d = &mut self.node[x as usize];
+            let j = d.is_junction(x as usize == r);
+            junctions_changed |= j != d.junction;
+            d.junction = j;
+        }
+        // Region marks by generation: no clearing between patches.
+        if self.region_gen.len() != n || self.patch_gen >= u32::MAX - 1 {
+            self.region_gen.clear();
+            self.region_gen.resize(n, 0);
+            self.was_gen.clear();
+            self.was_gen.resize(n, 0);
+            self.patch_gen = 0;
+        }
+        self.patch_gen += 1;
+        let patch_gen = self.patch_gen;
+        for &x in &self.region {
+            self.region_gen[x as usize] = patch_gen;
+        }
+        // The ladders that go: those with a node in the region and, when some node
+        // stopped or started being a junction, those with an end in it. Their nodes
+        // join the region.
+        self.gone.clear();
+        for &x in &self.region {
+            let entry = self.ladder_of[x as usize];
+            if entry != NONE {
+                self.gone.push(entry);
+            }
+        }
+        if junctions_changed {
+            for l in &self.ladders {
+                if l.ends
+                    .iter()
+                    .any(|&x| self.region_gen[x as usize] == patch_gen)
+                {
+                    self.gone.push(l.entry);
+                }
+            }
+        }
+        self.gone.sort_unstable();
+        self.gone.dedup();
+        let old_ladders = self.ladders.len();
+        self.patch_ladders.clear();
+        {
+            let mut gone = self.gone.iter().peekable();
+            for l in &self.ladders {
+                if gone.peek() == Some(&&l.entry) {
+                    gone.next();
+                    for p in &self.pairs[l.p0 as usize..(l.p0 + l.n) as usize] {
+                        for x in p.nodes {
+                            self.visited[x as usize] = false;
+                            self.ladder_of[x as usize] = NONE;
+                            self.was_gen[x as usize] = patch_gen;
+                            if self.region_gen[x as usize] != patch_gen {
+                                self.region_gen[x as usize] = patch_gen;
+                                self.region.push(x);
+                            }
+                        }
+                    }
+                } else {
+                    self.patch_ladders.push(*l);
+                }
+            }
+        }
+        // Every interior node outside the kept ladders that a new ladder could hold: the
+        // region closed over the conductors and trains between interior nodes.
+        let other = |e: u32, x: usize| {
+            let [a, b] = topo.two[e as usize];
+            if a as usize == x { b } else { a }
+        };
+        let mut k = 0;
+        while k < self.region.len() {
+            let x = self.region[k] as usize;
+            k += 1;
+            let d = self.node[x];
+            if d.junction {
+                continue;
+            }
+            if d.tdeg > 1 {
+                return None;
+            }
+            for y in [other(d.be[0], x), other(d.be[1], x), other(d.te, x)] {
+                let y = y as usize;
+                if self.region_gen[y] != patch_gen && !self.node[y].junction && !self.visited[y] {
+                    self.region_gen[y] = patch_gen;
+                    self.region.push(y as u32);
+                }
+            }
+        }
+        // The region's ladders, in the order `find_ladders` meets their entries.
+        self.entries.clear();
+        for &x in &self.region {
+            let d = &self.node[x as usize];
+            if !d.junction {
+                for e in d.be {
+                    if self.node[other(e, x as usize) as usize].junction {
+                        self.entries.push(e);
+                    }
+                }
+            }
+        }
+        self.entries.sort_unstable();
+        self.entries.dedup();
+        let first_new = self.ladders.len();
+        let entries = std::mem::take(&mut self.entries);
+        for &e in &entries {
+            self.try_ladder_at(topo, e as usize);
+        }
+        self.entries = entries;
+        for l in &self.ladders[first_new..] {
+            for p in &self.pairs[l.p0 as usize..(l.p0 + l.n) as usize] {
+                for x in p.nodes {
+                    self.ladder_of[x as usize] = l.entry;
+                }
+            }
+        }
+        // Kept and new ladders merged by entry, their pairs laid out in that order.
+        self.patch_new.clear();
+        self.patch_new.extend_from_slice(&self.ladders[first_new..]);
+        self.ladders.clear();
+        self.patch_pairs.clear();
+        let (mut i, mut j) = (0, 0);
+        while i < self.patch_ladders.len() || j < self.patch_new.len() {
+            let take_kept = j == self.patch_new.len()
+                || (i < self.patch_ladders.len()
+                    && self.patch_ladders[i].entry < self.patch_new[j].entry);
+            let mut l = if take_kept {
+                i += 1;
+                self.patch_ladders[i - 1]
+            } else {
+                j += 1;
+                self.patch_new[j - 1]
+            };
+            let p0 = l.p0 as usize;
+            l.p0 = self.patch_pairs.len() as u32;
+            self.patch_pairs
+                .extend_from_slice(&self.pairs[p0..p0 + l.n as usize]);
+            self.ladders.push(l);
+        }
+        std::mem::swap(&mut self.pairs, &mut self.patch_pairs);
+        // Whether the junction level's key may have changed beyond the ladders' ends.
+        let (region_gen, was_gen) = (&self.region_gen, &self.was_gen);
+        let visited = &self.visited;
+        let was_in_ladder = |x: u32| {
+            if region_gen[x as usize] == patch_gen {
+                was_gen[x as usize] == patch_gen
+            } else {
+                visited[x as usize]
+            }
+        };
+        let ladder_nodes_changed = self
+            .region
+            .iter()
+            .any(|&x| was_in_ladder(x) != visited[x as usize]);
+        let level_elements_changed = self.changed.iter().any(|&e| {
+            let ([a, b], [c, d]) = (old.two[e as usize], topo.two[e as usize]);
+            (a != b && !was_in_ladder(a) && !was_in_ladder(b))
+                || (c != d && !visited[c as usize] && !visited[d as usize])
+        });
+        self.ladder_patches += 1;
+        Some(
+            !(junctions_changed
+                || ladder_nodes_changed
+                || level_elements_changed
+                || self.ladders.len() != old_ladders),
+        )
+    }
+
+    /// The step of [`Self::find_ladders`] at conductor `e`: a ladder entered by `e`
+    /// from a junction to an interior node not yet in a ladder, if there is one.
+    fn try_ladder_at(&mut self, topo: &Topology, e: usize) {
+        let [a, b] = topo.two[e];
+        let (ja, jb) = (
+            self.node[a as usize].junction,
+            self.node[b as usize].junction,
+        );
+        if ja != jb {
+            let (j, w) = if ja { (a, b) } else { (b, a) };
+            if !self.visited[w as usize] {
+                self.ladder_from(topo, j as usize, w as usize, e as u32);
             }
         }
     }
 
     /// Recognises the ladder entered from junction `j` at interior node `w`; appends it
     /// (nodes marked visited) and returns true, or returns false with nothing changed.
-    fn ladder_from(&mut self, topo: &Topology, j: usize, w: usize) -> bool {
+    fn ladder_from(&mut self, topo: &Topology, j: usize, w: usize, entry: u32) -> bool {
         let other = |e: u32, x: u32| {
             let [a, b] = topo.two[e as usize];
             if a == x { b } else { a }
@@ -641,6 +986,7 @@ impl StructuredLu {
                         n: (self.pairs.len() - p0) as u32,
                         ends: [a_ends[0], a_ends[1], nx, ny],
                         close: [nex, ney],
+                        entry,
                     });
                     return true;
                 }
@@ -827,6 +1173,10 @@ impl StructuredLu {
                 self.visited[s] = true;
                 self.group_from(s);
             }
+        }
+        // Back to the ladder nodes, which the next analysis may patch (`patch_ladders`).
+        for (v, &l) in self.visited.iter_mut().zip(&self.ladder_of) {
+            *v = l != NONE;
         }
         self.elems = elems;
     }
@@ -2048,10 +2398,56 @@ fn ladder_backward(l: &Ladder, pairs: &[Pair], pf: &[PairFactor], b: &mut [f64])
     }
 }
 
+/// Applies one node's conductor changes `(node, conductor, added)` to its incidences,
+/// as [`StructuredLu::node_info`] would find them; `None` when that is not known (a
+/// node left with at most two conductors of more, whose `be` was not kept) or the
+/// changes do not fit the incidences.
+fn change_conductors(d: &mut NodeInfo, changes: &[(u32, u32, bool)]) -> Option<()> {
+    let added = changes.iter().filter(|c| c.2).count();
+    let removed = changes.len() - added;
+    if d.bdeg == u8::MAX || usize::from(d.bdeg) < removed {
+        return None;
+    }
+    let deg = usize::from(d.bdeg) - removed + added;
+    if deg >= usize::from(u8::MAX) {
+        return None;
+    }
+    if deg > 2 {
+        d.be = [NONE; 2];
+    } else {
+        if d.bdeg > 2 {
+            return None;
+        }
+        let mut set = [NONE; 4];
+        let mut len = 0;
+        for &e in d.be.iter().filter(|&&e| e != NONE) {
+            if !changes.iter().any(|c| c.1 == e && !c.2) {
+                set[len] = e;
+                len += 1;
+            }
+        }
+        if len + removed != usize::from(d.bdeg) {
+            return None;
+        }
+        for c in changes.iter().filter(|c| c.2) {
+            set[len] = c.1;
+            len += 1;
+        }
+        let set = &mut set[..len];
+        set.sort_unstable();
+        d.be = [NONE; 2];
+        d.be[..len].copy_from_slice(set);
+    }
+    d.bdeg = deg as u8;
+    Some(())
+}
+
 /// Conductor and train incidences of a node (analysis scratch).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct NodeInfo {
-    /// The first two conductors at the node.
+    /// The conductors at a node with at most two, in element order ([`NONE`] for the
+    /// missing; both [`NONE`] at a node with more, a junction, where no ladder walk
+    /// reads them).
     be: [u32; 2],
     /// The first train at the node.
     te: u32,
@@ -2059,7 +2455,16 @@ struct NodeInfo {
     bdeg: u8,
     /// Trains at the node (saturating).
     tdeg: u8,
+    /// A terminal of a fixed element (not a conductor or a train) or of a coupling.
+    fixed: bool,
     junction: bool,
+}
+
+impl NodeInfo {
+    /// The junction rule of [`StructuredLu::node_info`].
+    fn is_junction(&self, is_reference: bool) -> bool {
+        self.fixed || self.bdeg != 2 || is_reference || self.tdeg == 0
+    }
 }
 
 const NODE0: NodeInfo = NodeInfo {
@@ -2067,6 +2472,7 @@ const NODE0: NodeInfo = NodeInfo {
     te: NONE,
     bdeg: 0,
     tdeg: 0,
+    fixed: false,
     junction: false,
 };
 
@@ -2523,6 +2929,12 @@ mod tests {
                 t.two.push([r, 2 * (s as u32 + 1) + 1]);
             }
         }
+        with_trains_and_substations(t, trains, ns)
+    }
+
+    /// `t` with its conductors so far, then `trains` (the free elements), then a
+    /// substation between nodes 2s and 2s + 1 for each of the `ns` fixed points.
+    fn with_trains_and_substations(mut t: Topology, trains: Vec<[u32; 2]>, ns: usize) -> Topology {
         t.branches = t.two.len();
         t.free.0 = t.two.len();
         t.two.extend(trains);
@@ -2720,6 +3132,149 @@ mod tests {
             assert_eq!(r1, r2, "seed {seed}");
             assert_eq!(dump(&seq), dump(&fresh), "seed {seed}");
         }
+    }
+
+    /// A double-track line with trains that move between steps, as the supply
+    /// assembles it: fixed points (substations shared by both tracks, sometimes a rail
+    /// cross-bond between the tracks in a section), trains in chainage order on each
+    /// chain, some running past others or wrapping round to the start; now and then a
+    /// train's rail side is the reference (a chain, not a ladder), now and then a train
+    /// stands exactly at a fixed point (the chain passes it as a zero-length segment).
+    /// Trains keep their node numbers, so only conductors change from step to step.
+    fn moving_line(seed: u64, step: usize) -> Topology {
+        let mut r = Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+        let sections = 1 + r.below(5);
+        let ns = sections + 1;
+        let length = sections as f64;
+        let n_trains = r.below(4 * sections + 3);
+        let bond = (0..sections).map(|_| r.unit() < 0.3).collect::<Vec<_>>();
+        let mut t = Topology {
+            node_count: 2 * ns,
+            reference: 1,
+            ..Default::default()
+        };
+        // (position, contact node, rail node or NONE) per track.
+        let mut along: [Vec<(f64, u32, u32)>; 2] = [Vec::new(), Vec::new()];
+        for (track, a) in along.iter_mut().enumerate() {
+            a.extend((0..ns).map(|s| (s as f64, 2 * s as u32, 2 * s as u32 + 1)));
+            for (s, &b) in bond.iter().enumerate() {
+                if b {
+                    let c = t.node_count as u32;
+                    t.node_count += 2;
+                    a.push((s as f64 + 0.5, c, c + 1));
+                    let _ = track;
+                }
+            }
+        }
+        let mut bonds = Vec::new();
+        for (s, &b) in bond.iter().enumerate() {
+            if b {
+                let rail = |track: usize| {
+                    along[track]
+                        .iter()
+                        .find(|p| p.0 == s as f64 + 0.5)
+                        .map(|p| p.2)
+                        .unwrap()
+                };
+                bonds.push([rail(0), rail(1)]);
+            }
+        }
+        let mut trains = Vec::new();
+        for k in 0..n_trains {
+            let track = k % 2;
+            let x0 = r.range(0.0, length);
+            let v = r.range(0.002, 0.08) * if track == 0 { 1.0 } else { -1.0 };
+            let to_reference = r.unit() < 0.05;
+            let at_point = r.unit() < 0.05;
+            let x = if at_point {
+                (x0 + v * step as f64).rem_euclid(length).round()
+            } else {
+                (x0 + v * step as f64).rem_euclid(length)
+            };
+            let (c, rl) = (t.node_count as u32, t.node_count as u32 + 1);
+            t.node_count += 2;
+            if to_reference {
+                along[track].push((x, c, NONE));
+                trains.push([c, t.reference as u32]);
+            } else {
+                along[track].push((x, c, rl));
+                trains.push([c, rl]);
+            }
+        }
+        for a in &mut along {
+            a.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+            for w in a.windows(2) {
+                t.two.push([w[0].1, w[1].1]);
+            }
+            let rails: Vec<u32> = a.iter().map(|p| p.2).filter(|&x| x != NONE).collect();
+            for w in rails.windows(2) {
+                t.two.push([w[0], w[1]]);
+            }
+        }
+        t.two.extend(bonds);
+        with_trains_and_substations(t, trains, ns)
+    }
+
+    /// Regression guard of the patched analysis (`patch_ladders`): along runs of
+    /// moving trains, an analysis that patches the last one's ladders equals a fresh
+    /// analysis of the same topology, incidences, ladders, junction level and
+    /// factorisation, bit for bit.
+    #[test]
+    fn patched_analysis_equals_a_fresh_one_as_trains_move() {
+        let dump = |lu: &StructuredLu| {
+            format!(
+                "{:?}",
+                (
+                    (&lu.node, &lu.ladders, &lu.pairs, &lu.rkey, lu.too_wide),
+                    (&lu.items, &lu.var, &lu.piv, &lu.nbr_off, &lu.nbr_slot),
+                    (&lu.nbr_var, &lu.asm_off, &lu.asm, &lu.cpl_off, &lu.cpl),
+                    (lu.env_ok, &lu.env_row, &lu.env_asm, &lu.env_lad),
+                )
+            )
+        };
+        let (mut patches, mut level_keys, mut analyses) = (0, 0, 0);
+        for seed in 0..40u64 {
+            let mut seq = StructuredLu::default();
+            for step in 0..120 {
+                let t = moving_line(seed, step);
+                let (before, keys) = (seq.ladder_patches, seq.level_keys_patched);
+                let r1 = seq.analyse(&t);
+                let mut fresh = StructuredLu::default();
+                let r2 = fresh.analyse(&t);
+                assert_eq!(r1, r2, "seed {seed} step {step}");
+                assert_eq!(seq.node, fresh.node, "seed {seed} step {step}");
+                assert_eq!(
+                    format!("{:?}", (&seq.ladders, &seq.pairs)),
+                    format!("{:?}", (&fresh.ladders, &fresh.pairs)),
+                    "seed {seed} step {step}"
+                );
+                assert_eq!(seq.rkey, fresh.rkey, "seed {seed} step {step}");
+                assert_eq!(dump(&seq), dump(&fresh), "seed {seed} step {step}");
+                patches += seq.ladder_patches - before;
+                level_keys += seq.level_keys_patched - keys;
+                if r1.is_ok() {
+                    let mut g = Rng(seed * 1000 + step as u64 + 1);
+                    let gv: Vec<f64> = (0..t.two.len()).map(|_| g.range(1.0, 50.0)).collect();
+                    let rhs: Vec<f64> = (0..t.node_count).map(|_| g.range(-1e3, 1e3)).collect();
+                    let (mut b1, mut b2) = (rhs.clone(), rhs);
+                    let f1 = seq.factor_solve(&gv, 1e-8, &mut b1);
+                    let f2 = fresh.factor_solve(&gv, 1e-8, &mut b2);
+                    assert_eq!(f1, f2, "seed {seed} step {step}");
+                    let bits = |b: &[f64]| b.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&b1), bits(&b2), "seed {seed} step {step}");
+                }
+            }
+            analyses += seq.analyses;
+        }
+        // Most re-analyses patch (941 of 1,426 when written; the others change more
+        // conductors than a patch is worth on these small lines), some with only the
+        // ladders' ends to rewrite in the junction level's key (356: these trains empty
+        // and fill sections often).
+        assert!(patches * 2 > analyses, "{patches} of {analyses} patched");
+        assert!(
+            level_keys * 3 > patches,
+            "{level_keys} of {patches} patched keys"
+        );
     }
 
     /// The junction levels kept for later analyses (`level_cache`): an analysis that
