@@ -148,8 +148,10 @@ struct Scenario {
     states: Vec<Vec<TrainAt>>,
     steps: Vec<(Network, Vec<TrainInjection>)>,
     solutions: Vec<PowerFlowSolution>,
-    /// Structured analyses over the sequence (steps whose element pattern changed).
+    /// Structured analyses over the sequence (steps whose element pattern changed), and
+    /// those of them that patched the analysis before.
     analyses: u64,
+    patched: u64,
     fallbacks: usize,
     /// Newton steps over the sequence: (with a factorisation, chord steps).
     newton_steps: (u64, u64),
@@ -234,6 +236,7 @@ impl Scenario {
             steps,
             solutions,
             analyses: solver.structured_analyses(),
+            patched: solver.structured_patched_analyses(),
             newton_steps: solver.newton_steps(),
             fallbacks: solver.linear_fallbacks(),
             shape: solver.structured_shape(),
@@ -416,13 +419,14 @@ fn main() {
             "{label}: {} nodes, {:?} LU, mean Newton iterations {it:.2} \
              (all attempts {tot:.2}; per step {:.2} factorisations, {:.2} chord steps), \
              collapse steps {collapse}/{STEPS}, \
-             pattern analyses {}/{STEPS}, pivoting fallbacks {}, ladder unknowns {}, \
+             pattern analyses {}/{STEPS} ({} patched), pivoting fallbacks {}, ladder unknowns {}, \
              factor entries per unknown {:.2} (max fill degree {})",
             s.node_voltages_v.len(),
             s.linear_solver,
             sc.newton_steps.0 as f64 / STEPS as f64,
             sc.newton_steps.1 as f64 / STEPS as f64,
             sc.analyses,
+            sc.patched,
             sc.fallbacks,
             sc.shape.ladder_unknowns,
             sc.shape.factor_entries as f64 / sc.shape.unknowns as f64,

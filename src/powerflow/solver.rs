@@ -1359,6 +1359,12 @@ impl PowerFlowSolver {
         self.lin.structured.analyses
     }
 
+    /// Statistics: those of the structured analyses that patched the one before
+    /// (only the ladders next to the conductors that changed redone).
+    pub fn structured_patched_analyses(&self) -> u64 {
+        self.lin.structured.ladder_patches
+    }
+
     /// Shape of the structured factorisation of the last solved network (zero when
     /// another linear solver is configured).
     pub fn structured_shape(&self) -> StructuredShape {
