@@ -406,18 +406,16 @@ impl StructuredLu {
     /// (symmetric matrices) or the front (others) would exceed [`CAP`] slots.
     pub fn analyse(&mut self, topo: &Topology) -> Result<(), NeedPivoting> {
         if !(self.analysed && self.key == *topo) {
-            let old = std::mem::take(&mut self.key);
+            let mut key = std::mem::take(&mut self.key);
             let patched = if self.analysed {
-                self.patch_ladders(&old, topo)
+                self.patch_ladders(&key, topo)
             } else {
                 None
             };
-            self.key = old;
-            self.key.clone_from(topo);
+            key.clone_from(topo);
             self.analysed = true;
             self.factored = false;
             self.analyses += 1;
-            let key = std::mem::take(&mut self.key);
             self.too_wide = self.analyse_uncached(&key, patched).is_err();
             self.key = key;
         }
@@ -650,7 +648,12 @@ impl StructuredLu {
             self.try_ladder_at(topo, e);
         }
         reset(&mut self.ladder_of, topo.node_count, NONE);
-        for l in &self.ladders {
+        self.set_ladder_of(0);
+    }
+
+    /// Records in `ladder_of` the entry of each ladder from `first` on at its nodes.
+    fn set_ladder_of(&mut self, first: usize) {
+        for l in &self.ladders[first..] {
             for p in &self.pairs[l.p0 as usize..(l.p0 + l.n) as usize] {
                 for x in p.nodes {
                     self.ladder_of[x as usize] = l.entry;
@@ -847,13 +850,7 @@ impl StructuredLu {
             self.try_ladder_at(topo, e as usize);
         }
         self.entries = entries;
-        for l in &self.ladders[first_new..] {
-            for p in &self.pairs[l.p0 as usize..(l.p0 + l.n) as usize] {
-                for x in p.nodes {
-                    self.ladder_of[x as usize] = l.entry;
-                }
-            }
-        }
+        self.set_ladder_of(first_new);
         // Kept and new ladders merged by entry, their pairs laid out in that order.
         self.patch_new.clear();
         self.patch_new.extend_from_slice(&self.ladders[first_new..]);
