@@ -3100,22 +3100,32 @@ mod tests {
         );
     }
 
+    /// Everything an analysis computes (incidences, ladders, the junction level's key,
+    /// order, front and envelope), for comparing two analyses of one topology.
+    fn analysis_dump(lu: &StructuredLu) -> String {
+        format!(
+            "{:?}",
+            (
+                (&lu.node, &lu.ladders, &lu.pairs, &lu.rkey, lu.too_wide),
+                (&lu.items, &lu.var, &lu.piv, &lu.nbr_off, &lu.nbr_slot),
+                (&lu.nbr_var, &lu.asm_off, &lu.asm, &lu.cpl_off, &lu.cpl),
+                (
+                    &lu.ladder_slots,
+                    lu.env_ok,
+                    &lu.env_row,
+                    &lu.env_asm,
+                    &lu.env_lad
+                ),
+            )
+        )
+    }
+
     /// A changed topology is re-analysed, an unchanged one is not.
     #[test]
     fn analysis_does_not_depend_on_earlier_ones() {
         // The scratch vectors are reused from one analysis to the next: the result must
         // equal a fresh analysis of the same topology.
-        let dump = |lu: &StructuredLu| {
-            format!(
-                "{:?}",
-                (
-                    (&lu.items, &lu.var, &lu.piv, &lu.nbr_off, &lu.nbr_slot),
-                    (&lu.nbr_var, &lu.asm_off, &lu.asm, &lu.cpl_off, &lu.cpl),
-                    (&lu.ladders, &lu.pairs, &lu.ladder_slots, lu.too_wide),
-                    (lu.env_ok, &lu.env_row, &lu.env_asm, &lu.env_lad),
-                )
-            )
-        };
+        let dump = analysis_dump;
         let mut seq = StructuredLu::default();
         for seed in 0..60u64 {
             let t = if seed % 3 == 0 {
@@ -3218,17 +3228,7 @@ mod tests {
     /// factorisation, bit for bit.
     #[test]
     fn patched_analysis_equals_a_fresh_one_as_trains_move() {
-        let dump = |lu: &StructuredLu| {
-            format!(
-                "{:?}",
-                (
-                    (&lu.node, &lu.ladders, &lu.pairs, &lu.rkey, lu.too_wide),
-                    (&lu.items, &lu.var, &lu.piv, &lu.nbr_off, &lu.nbr_slot),
-                    (&lu.nbr_var, &lu.asm_off, &lu.asm, &lu.cpl_off, &lu.cpl),
-                    (lu.env_ok, &lu.env_row, &lu.env_asm, &lu.env_lad),
-                )
-            )
-        };
+        let dump = analysis_dump;
         let (mut patches, mut level_keys, mut analyses) = (0, 0, 0);
         for seed in 0..40u64 {
             let mut seq = StructuredLu::default();
@@ -3278,15 +3278,7 @@ mod tests {
     /// takes its junction level from the cache equals a fresh one.
     #[test]
     fn junction_level_from_the_cache_equals_a_fresh_analysis() {
-        let dump = |lu: &StructuredLu| {
-            format!(
-                "{:?}",
-                (
-                    (&lu.items, &lu.var, &lu.ladders, &lu.pairs, lu.too_wide),
-                    (lu.env_ok, &lu.env_row, &lu.env_asm, &lu.env_lad),
-                )
-            )
-        };
+        let dump = analysis_dump;
         let mut seq = StructuredLu::default();
         // Each system comes back after four others.
         for k in 0..40u64 {
