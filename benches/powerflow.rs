@@ -155,6 +155,9 @@ struct Scenario {
     fallbacks: usize,
     /// Newton steps over the sequence: (with a factorisation, chord steps).
     newton_steps: (u64, u64),
+    /// Newton runs over the sequence in which a device changed piece after the first
+    /// iteration.
+    late_switches: u64,
     /// Structured factor shape of the last step.
     shape: StructuredShape,
 }
@@ -238,6 +241,7 @@ impl Scenario {
             analyses: solver.structured_analyses(),
             patched: solver.structured_patched_analyses(),
             newton_steps: solver.newton_steps(),
+            late_switches: solver.late_switch_runs(),
             fallbacks: solver.linear_fallbacks(),
             shape: solver.structured_shape(),
         }
@@ -418,13 +422,14 @@ fn main() {
         eprintln!(
             "{label}: {} nodes, {:?} LU, mean Newton iterations {it:.2} \
              (all attempts {tot:.2}; per step {:.2} factorisations, {:.2} chord steps), \
-             collapse steps {collapse}/{STEPS}, \
+             runs with a device switch after the first iteration {}/{STEPS}, collapse steps {collapse}/{STEPS}, \
              pattern analyses {}/{STEPS} ({} patched), pivoting fallbacks {}, ladder unknowns {}, \
              factor entries per unknown {:.2} (max fill degree {})",
             s.node_voltages_v.len(),
             s.linear_solver,
             sc.newton_steps.0 as f64 / STEPS as f64,
             sc.newton_steps.1 as f64 / STEPS as f64,
+            sc.late_switches,
             sc.analyses,
             sc.patched,
             sc.fallbacks,

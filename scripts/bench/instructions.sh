@@ -8,6 +8,10 @@
 #   scripts/bench/instructions.sh --no-peak   without the peak hours (about 2 minutes less)
 #   scripts/bench/instructions.sh --day       also the whole reference day (about 2 minutes
 #                                             more: 20 G instructions under callgrind)
+#   scripts/bench/instructions.sh --scaling   also the scaling series: trains on 20 km
+#                                             (`scaling_20km`: 20, 100, 400, per train) and
+#                                             line length (`scaling_length_km`: 20 to 2000 km
+#                                             at 2 trains per km, per km); about 10 minutes
 #
 # Prints the instructions of one timed iteration of the power-flow step benches (one
 # step) and of `dynamics_step` (one train's run), and of the whole run of `railflow run`
@@ -17,11 +21,13 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 peak=1
 day=0
+scaling=0
 for arg in "$@"; do
     case "$arg" in
     --no-peak) peak=0 ;;
     --day) day=1 ;;
-    *) echo "unknown option $arg (--no-peak, --day)" >&2; exit 2 ;;
+    --scaling) scaling=1 ;;
+    *) echo "unknown option $arg (--no-peak, --day, --scaling)" >&2; exit 2 ;;
     esac
 done
 command -v valgrind >/dev/null || { echo "valgrind not found (apt-get install valgrind)" >&2; exit 1; }
@@ -42,14 +48,17 @@ simulation=$(exe simulation)
 # Instructions of one timed iteration of bench FILTER in BINARY: the same bench under
 # callgrind with 32 and with 96 samples of 10 iterations, collecting inside divan's
 # timing loop; the difference is 640 iterations, the setup (identical in both) cancels.
-count() { # NAME BINARY FILTER
+count() { # NAME BINARY FILTER [PER UNITS]
     local n total=()
     for n in 32 96; do
         valgrind --tool=callgrind --callgrind-out-file="$work/cg" --toggle-collect='divan::benchmark::Bencher::bench*' \
             "$2" --bench "$3" --sample-count "$n" --sample-size 10 >/dev/null 2>"$work/cg.log"
         total+=("$(sed -n 's/.*Collected : \([0-9]*\)/\1/p' "$work/cg.log")")
     done
-    printf '%-34s %s\n' "$1" "$(python3 -c "print(f'{(${total[1]} - ${total[0]}) / 640:,.0f}')")"
+    printf '%-34s %s\n' "$1" "$(python3 -c "
+d = (${total[1]} - ${total[0]}) / 640
+per = '${4:-}'.split()
+print(f'{d:,.0f}' + (f' ({d / int(per[0]):,.0f} per {per[1]})' if per else ''))")"
 }
 
 echo "instructions per timed iteration (callgrind), commit $(git rev-parse --short HEAD)"
@@ -57,6 +66,15 @@ for b in line_20km_40_trains line_100km_200_trains metro_line_32_trains; do
     count "$b" "$powerflow" "$b\$"
 done
 count "dynamics_step (a run of 164 steps)" "$simulation" "dynamics_step"
+if [[ $scaling == 1 ]]; then
+    # divan names an argument's bench NAME::ARG.
+    for n in 20 100 400; do
+        count "scaling_20km $n" "$powerflow" "scaling_20km::$n\$" "$n train"
+    done
+    for km in 20 100 500 1000 2000; do
+        count "scaling_length_km $km" "$powerflow" "scaling_length_km::$km\$" "$km km"
+    done
+fi
 
 # Instructions of a whole `railflow run` of STUDY on one thread.
 whole_run() { # NAME STUDY

@@ -971,6 +971,9 @@ struct NewtonState {
     /// Statistics: Newton steps with a new factorisation, chord steps.
     factored_steps: u64,
     chord_steps: u64,
+    /// Statistics: runs in which a device changed piece after the first iteration (each
+    /// costs at least one more factored step; on long lines most runs do).
+    late_switch_runs: u64,
     /// The last `run` factored a Jacobian (so the factors in `Linear` are at most one
     /// solve old).
     factored_last_run: bool,
@@ -1117,6 +1120,7 @@ impl NewtonState {
         }
         let mut stall = 0;
         let mut box_hits = 0;
+        let mut late_switch = false;
         // Raw update of the previous iteration when it was a full step (else infinite).
         let mut prev_full_raw = f64::INFINITY;
         // Summed raw updates since the last factorisation while a chord step may follow
@@ -1210,6 +1214,10 @@ impl NewtonState {
                 }
             }
             std::mem::swap(&mut self.cur, &mut self.trial);
+            if switched && it > 1 && !late_switch {
+                late_switch = true;
+                self.late_switch_runs += 1;
+            }
             let tol_v = p.voltage_tolerance_rel * vscale;
             let q = raw / prev_full_raw;
             if self.cur.max_f <= p.kcl_tolerance_a {
@@ -1351,6 +1359,12 @@ impl PowerFlowSolver {
     /// steps reusing the last one).
     pub fn newton_steps(&self) -> (u64, u64) {
         (self.st.factored_steps, self.st.chord_steps)
+    }
+
+    /// Statistics: Newton runs since the solver was created in which some device
+    /// changed piece after the first iteration.
+    pub fn late_switch_runs(&self) -> u64 {
+        self.st.late_switch_runs
     }
 
     /// Number of structured analyses (element patterns not seen in the previous
