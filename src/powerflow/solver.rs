@@ -971,8 +971,8 @@ struct NewtonState {
     /// Statistics: Newton steps with a new factorisation, chord steps.
     factored_steps: u64,
     chord_steps: u64,
-    /// Statistics: runs in which a device changed piece after the first iteration (each
-    /// costs at least one more factored step; on long lines most runs do).
+    /// Statistics: runs in which a device changed piece after the first iteration (the
+    /// next step, if one follows, is factored; on long lines most runs have one).
     late_switch_runs: u64,
     /// The last `run` factored a Jacobian (so the factors in `Linear` are at most one
     /// solve old).

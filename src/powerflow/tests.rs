@@ -1442,3 +1442,27 @@ fn regen_heavy_seed_13035928567916804262_converges() {
     let (net, trains) = regen_heavy_case(13035928567916804262);
     all_solvers_agree(&net, &trains).unwrap();
 }
+
+/// `PowerFlowSolver::late_switch_runs` counts each Newton run once when a device
+/// changes piece after its first iteration: on the warm-started moving-trains sequence
+/// some runs do, and (every solve here being a single run) never more than the solves.
+#[test]
+fn late_switch_runs_are_counted_once_per_run() {
+    let (x0, v) = moving_trains(16);
+    let mut solver = PowerFlowSolver::new(SolverParameters::default());
+    let mut warm: Option<Vec<f64>> = None;
+    let mut solves = 0u64;
+    for step in 0..40 {
+        let (net, trains) = moving_trains_step(&x0, &v, step);
+        let s = solver.solve(&net, &trains, warm.as_deref()).unwrap();
+        assert_eq!(
+            s.iterations, s.total_iterations,
+            "step {step}: a second attempt"
+        );
+        warm = Some(s.node_voltages_v);
+        solves += 1;
+    }
+    let late = solver.late_switch_runs();
+    assert!(late > 0, "no late switch counted");
+    assert!(late <= solves, "{late} late-switch runs in {solves} runs");
+}
