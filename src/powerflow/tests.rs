@@ -1451,8 +1451,8 @@ fn late_switch_runs_are_counted_once_per_run() {
     let (x0, v) = moving_trains(16);
     let mut solver = PowerFlowSolver::new(SolverParameters::default());
     let mut warm: Option<Vec<f64>> = None;
-    let mut solves = 0u64;
-    for step in 0..40 {
+    let solves = 40;
+    for step in 0..solves {
         let (net, trains) = moving_trains_step(&x0, &v, step);
         let s = solver.solve(&net, &trains, warm.as_deref()).unwrap();
         assert_eq!(
@@ -1460,9 +1460,11 @@ fn late_switch_runs_are_counted_once_per_run() {
             "step {step}: a second attempt"
         );
         warm = Some(s.node_voltages_v);
-        solves += 1;
     }
     let late = solver.late_switch_runs();
     assert!(late > 0, "no late switch counted");
-    assert!(late <= solves, "{late} late-switch runs in {solves} runs");
+    assert!(
+        late <= solves as u64,
+        "{late} late-switch runs in {solves} runs"
+    );
 }
