@@ -13,7 +13,9 @@
 //! nodes), so the previous solution is a valid warm start.
 //!
 //! Series: trains on 20 km (20, 100, 400), line length at 2 trains per km (20, 100,
-//! 500, 1000, 2000 km), and the linear solvers (structured, faer sparse, dense) on 40 trains.
+//! 500, 1000, 2000 km), the linear solvers (structured, faer sparse, dense) on 40
+//! trains, and trains on 20 km with an ideal return (`scaling_20km_ideal_return`: the
+//! rails merged into the reference, one node per train, as domain.md 3b measured).
 //! `metro_line_32_trains` runs the reference study's own network instead (assembled by
 //! the simulation's `SupplySystem`: feeder and return cables, paralleling posts, 103
 //! junctions against the bench line's 18 on 20 km), whose junction level is most of
@@ -66,47 +68,106 @@ struct TrainAt {
     power_w: f64,
 }
 
-/// Builds the network of one step. Nodes: substation s has busbar 2s and rail 2s + 1
-/// (node 1, the rail at the first substation, is the reference); train k has contact
-/// node 2 ns + 2k and rail node 2 ns + 2k + 1.
-fn build_step(length_km: f64, trains: &[TrainAt]) -> (Network, Vec<TrainInjection>) {
+/// How the bench line models the return circuit.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Return {
+    /// The rails as conductors: a contact and a rail node per train (the line).
+    Rails,
+    /// The rails merged into the reference, their resistance added to the contact
+    /// line's (the same loop resistance for one train): one node per train, the model
+    /// of domain.md section 3b's 50 ns per train.
+    Ideal,
+}
+
+/// Node numbering. [`Return::Rails`]: substation s has busbar 2s and rail 2s + 1 (node 1,
+/// the rail at the first substation, is the reference); train k has contact node
+/// 2 ns + 2k and rail node 2 ns + 2k + 1. [`Return::Ideal`]: node 0 is the reference
+/// (all rails), substation s has busbar 1 + s, train k contact node 1 + ns + k.
+impl Return {
+    fn node_count(self, ns: usize, trains: usize) -> usize {
+        match self {
+            Return::Rails => 2 * ns + 2 * trains,
+            Return::Ideal => 1 + ns + trains,
+        }
+    }
+
+    fn reference(self) -> usize {
+        match self {
+            Return::Rails => 1,
+            Return::Ideal => 0,
+        }
+    }
+
+    /// (contact, rail) nodes of substation `s`.
+    fn substation_nodes(self, s: usize) -> (usize, usize) {
+        match self {
+            Return::Rails => (2 * s, 2 * s + 1),
+            Return::Ideal => (1 + s, 0),
+        }
+    }
+
+    /// (contact, rail) nodes of train `k` on a line of `ns` substations.
+    fn train_nodes(self, ns: usize, k: usize) -> (usize, usize) {
+        match self {
+            Return::Rails => (2 * ns + 2 * k, 2 * ns + 2 * k + 1),
+            Return::Ideal => (1 + ns + k, 0),
+        }
+    }
+}
+
+/// Builds the network of one step (nodes as [`Return`] numbers them).
+fn build_step(length_km: f64, trains: &[TrainAt], ret: Return) -> (Network, Vec<TrainInjection>) {
     let ns = (length_km / SUB_SPACING_KM).round() as usize + 1;
     let spacing = length_km / (ns - 1) as f64;
-    let mut net = Network::new(2 * ns + 2 * trains.len(), 1);
+    let mut net = Network::new(ret.node_count(ns, trains.len()), ret.reference());
+    let contact_ohm_km = match ret {
+        Return::Rails => CONTACT_OHM_KM,
+        Return::Ideal => CONTACT_OHM_KM + RAIL_OHM_KM,
+    };
     for s in 0..ns {
         let kind = SubstationKind::Diode {
             no_load_v: 1650.0,
             internal_resistance_ohm: 0.03,
         };
-        net.add_substation(format!("SS{s}"), 2 * s, 2 * s + 1, kind);
+        let (pos, neg) = ret.substation_nodes(s);
+        net.add_substation(format!("SS{s}"), pos, neg, kind);
     }
     // Per track: (position, contact node, rail node) of substations and trains, in
     // position order, joined by contact and rail segments.
     let mut along: Vec<(f64, usize, usize)> = Vec::new();
     for track in 0..2 {
         along.clear();
-        along.extend((0..ns).map(|s| (s as f64 * spacing, 2 * s, 2 * s + 1)));
+        along.extend((0..ns).map(|s| {
+            let (c, r) = ret.substation_nodes(s);
+            (s as f64 * spacing, c, r)
+        }));
         for (k, t) in trains.iter().enumerate() {
             if t.track == track {
-                along.push((t.x_km, 2 * ns + 2 * k, 2 * ns + 2 * k + 1));
+                let (c, r) = ret.train_nodes(ns, k);
+                along.push((t.x_km, c, r));
             }
         }
         along.sort_by(|a, b| a.0.total_cmp(&b.0));
         for w in along.windows(2) {
             let dx = (w[1].0 - w[0].0).max(MIN_SEGMENT_KM);
-            net.add_branch(w[0].1, w[1].1, CONTACT_OHM_KM * dx);
-            net.add_branch(w[0].2, w[1].2, RAIL_OHM_KM * dx);
+            net.add_branch(w[0].1, w[1].1, contact_ohm_km * dx);
+            if ret == Return::Rails {
+                net.add_branch(w[0].2, w[1].2, RAIL_OHM_KM * dx);
+            }
         }
     }
     let limits = TrainElectricalLimits::for_nominal(1500.0);
     let injections = trains
         .iter()
         .enumerate()
-        .map(|(k, t)| TrainInjection {
-            pos_node: 2 * ns + 2 * k,
-            neg_node: 2 * ns + 2 * k + 1,
-            requested_power_w: t.power_w,
-            limits,
+        .map(|(k, t)| {
+            let (pos_node, neg_node) = ret.train_nodes(ns, k);
+            TrainInjection {
+                pos_node,
+                neg_node,
+                requested_power_w: t.power_w,
+                limits,
+            }
         })
         .collect();
     (net, injections)
@@ -145,6 +206,7 @@ fn trajectories(length_km: f64, n_trains: usize, steps: usize) -> Vec<Vec<TrainA
 /// Prepared steps and the solution of each step (the warm start of the next).
 struct Scenario {
     length_km: f64,
+    ret: Return,
     states: Vec<Vec<TrainAt>>,
     steps: Vec<(Network, Vec<TrainInjection>)>,
     solutions: Vec<PowerFlowSolution>,
@@ -164,9 +226,17 @@ struct Scenario {
 
 impl Scenario {
     fn new(length_km: f64, n_trains: usize) -> Self {
+        Self::with_return(length_km, n_trains, Return::Rails)
+    }
+
+    /// The bench line with the return modelled as `ret` (the same trains and powers).
+    fn with_return(length_km: f64, n_trains: usize, ret: Return) -> Self {
         let states = trajectories(length_km, n_trains, STEPS);
-        let steps: Vec<_> = states.iter().map(|s| build_step(length_km, s)).collect();
-        Self::from_steps(length_km, states, steps)
+        let steps: Vec<_> = states
+            .iter()
+            .map(|s| build_step(length_km, s, ret))
+            .collect();
+        Self::from_steps(length_km, ret, states, steps)
     }
 
     /// The reference study's network (`networks/metro_line_1500v.json`, built by the
@@ -219,11 +289,12 @@ impl Scenario {
                 (ws.net.clone(), ws.injections.clone())
             })
             .collect();
-        Self::from_steps(24.2, Vec::new(), steps)
+        Self::from_steps(24.2, Return::Rails, Vec::new(), steps)
     }
 
     fn from_steps(
         length_km: f64,
+        ret: Return,
         states: Vec<Vec<TrainAt>>,
         steps: Vec<(Network, Vec<TrainInjection>)>,
     ) -> Self {
@@ -235,6 +306,7 @@ impl Scenario {
         }
         Self {
             length_km,
+            ret,
             states,
             steps,
             solutions,
@@ -312,7 +384,7 @@ fn time_steps(bencher: Bencher, sc: &Scenario, with_build: bool, kind: LinearSol
         k = k % (STEPS - 1) + 1;
         let warm = Some(sc.solutions[k - 1].node_voltages_v.as_slice());
         if with_build {
-            let (net, trains) = build_step(sc.length_km, &sc.states[k]);
+            let (net, trains) = build_step(sc.length_km, &sc.states[k], sc.ret);
             solver
                 .solve_into(&net, &trains, warm, &mut out)
                 .expect("power flow");
@@ -356,6 +428,18 @@ fn metro_line_32_trains(bencher: Bencher) {
 #[divan::bench(args = [20, 100, 400])]
 fn scaling_20km(bencher: Bencher, n_trains: usize) {
     timestep(bencher, 20.0, n_trains, false);
+}
+
+/// Scaling with the number of trains on the 20 km line with an ideal return
+/// ([`Return::Ideal`]: one node per train, swept as chains by the structured LU).
+#[divan::bench(args = [20, 40, 100, 400])]
+fn scaling_20km_ideal_return(bencher: Bencher, n_trains: usize) {
+    time_steps(
+        bencher,
+        &Scenario::with_return(20.0, n_trains, Return::Ideal),
+        false,
+        LinearSolverKind::default(),
+    );
 }
 
 /// Scaling with the line length at 2 trains per km. From about 500 km on, some train
@@ -412,10 +496,17 @@ fn main() {
         (1000.0, 2000),
         (2000.0, 4000),
     ];
+    let ideal = [(20.0, 40), (20.0, 400), (100.0, 200)];
     let scenarios = lines
         .iter()
         .map(|&(l, n)| (format!("{l} km, {n} trains"), Scenario::new(l, n)))
-        .chain([("metro line, 32 trains".to_string(), Scenario::metro(32))]);
+        .chain([("metro line, 32 trains".to_string(), Scenario::metro(32))])
+        .chain(ideal.iter().map(|&(l, n)| {
+            (
+                format!("{l} km, {n} trains, ideal return"),
+                Scenario::with_return(l, n, Return::Ideal),
+            )
+        }));
     for (label, sc) in scenarios {
         let (it, tot, collapse) = sc.stats();
         let s = &sc.solutions[STEPS - 1];

@@ -9,9 +9,12 @@
 #   scripts/bench/instructions.sh --day       also the whole reference day (about 2 minutes
 #                                             more: 20 G instructions under callgrind)
 #   scripts/bench/instructions.sh --scaling   also the scaling series: trains on 20 km
-#                                             (`scaling_20km`: 20, 100, 400, per train) and
+#                                             (`scaling_20km`: 20, 100, 400, per train),
 #                                             line length (`scaling_length_km`: 20 to 2000 km
-#                                             at 2 trains per km, per km); about 10 minutes
+#                                             at 2 trains per km, per km) and trains on 20 km
+#                                             with an ideal return
+#                                             (`scaling_20km_ideal_return`: 20 to 400);
+#                                             about 12 minutes
 #
 # Prints the instructions of one timed iteration of the power-flow step benches (one
 # step) and of `dynamics_step` (one train's run), and of the whole run of `railflow run`
@@ -73,6 +76,9 @@ if [[ $scaling == 1 ]]; then
     done
     for km in 20 100 500 1000 2000; do
         count "scaling_length_km $km" "$powerflow" "scaling_length_km::$km\$" "$km km"
+    done
+    for n in 20 40 100 400; do
+        count "scaling_20km_ideal_return $n" "$powerflow" "scaling_20km_ideal_return::$n\$" "$n train"
     done
 fi
 

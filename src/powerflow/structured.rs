@@ -4,8 +4,11 @@
 //! at junctions (substation busbars, bonded rails, paralleling posts, MVDC nodes);
 //! trains couple a contact node with a rail node, so between two junctions the two
 //! chains of a track form a *ladder*: pairs (contact, rail) joined by a train, each pair
-//! linked to the next by a contact and a rail conductor. The matrix is eliminated in an
-//! order computed in O(nodes) per pattern, without a general ordering library:
+//! linked to the next by a contact and a rail conductor. Where the trains return to the
+//! reference instead (an ideal return: one node per train), the contact nodes between
+//! two junctions form a *chain*, swept like a ladder with scalar pivots. The matrix is
+//! eliminated in an order computed in O(nodes) per pattern, without a general ordering
+//! library:
 //!
 //! - a node is *interior* when exactly two conductors and at least one train meet
 //!   there and no substation or converter is connected (a contact or rail node at a
@@ -16,8 +19,9 @@
 //! - junctions are visited breadth first. Before a junction is eliminated, everything
 //!   interior next to it is: a ladder (recognised by walking both chains from the
 //!   junction) by a 2x2-block sweep whose state stays in registers, which leaves a 4x4
-//!   Schur complement on the ladder's four end junctions; any other group of interior
-//!   nodes node by node, breadth first. The far junctions join the queue;
+//!   Schur complement on the ladder's four end junctions (a chain: a scalar sweep, a
+//!   2x2 Schur complement on its two); any other group of interior nodes node by node,
+//!   breadth first. The far junctions join the queue;
 //! - node-by-node pivots (junctions, irregular groups) of a symmetric matrix (no
 //!   converter couplings: the usual case) run on its *envelope* in that order: row k of
 //!   the upper factor holds columns k up to the furthest column any row up to k
@@ -149,6 +153,12 @@ struct AsmC {
 
 /// A ladder: pairs `pairs[p0..p0 + n]` between the end junctions `ends` = (contact
 /// side A, rail side A, contact side B, rail side B).
+///
+/// A *chain* is the one-conductor case: a run of contact nodes whose trains all return
+/// to the reference (an ideal return, one node per train), between junctions A and B.
+/// It is stored as a ladder whose rail ends are the reference (`ends` = (A, reference,
+/// B, reference), whose entries every consumer drops) and whose pairs hold each node
+/// twice, `gr` and `close[1]` being [`NONE`]; its sweep is scalar ([`chain_forward`]).
 #[derive(Debug, Clone, Copy)]
 struct Ladder {
     p0: u32,
@@ -159,10 +169,20 @@ struct Ladder {
     /// The conductor it was entered by: `find_ladders` meets the ladders in the order
     /// of their entries (see [`StructuredLu::patch_ladders`]).
     entry: u32,
+    /// A chain of single nodes (see above), not a ladder of pairs.
+    chain: bool,
+}
+
+impl Ladder {
+    /// Unknowns per pair: two in a ladder, one in a chain.
+    fn width(&self) -> usize {
+        if self.chain { 1 } else { 2 }
+    }
 }
 
 /// One pair of a ladder: nodes (contact-side, rail-side), the conductors from the
-/// previous pair (or from A) and the train between them.
+/// previous pair (or from A) and the train between them (in a chain: the node twice,
+/// the conductor from the previous node, [`NONE`], the train to the reference).
 #[derive(Debug, Clone, Copy)]
 struct Pair {
     nodes: [u32; 2],
@@ -940,7 +960,7 @@ impl StructuredLu {
         };
         let (w32, j32) = (w as u32, j as u32);
         let Some(y) = partner(self, w32) else {
-            return false;
+            return self.chain_from(topo, j, w, entry);
         };
         // Conductor entering the contact-side chain from j, the rail-side one from a
         // junction next to the partner.
@@ -984,6 +1004,7 @@ impl StructuredLu {
                         ends: [a_ends[0], a_ends[1], nx, ny],
                         close: [nex, ney],
                         entry,
+                        chain: false,
                     });
                     return true;
                 }
@@ -998,6 +1019,69 @@ impl StructuredLu {
             for v in p.nodes {
                 self.visited[v as usize] = false;
             }
+        }
+        self.pairs.truncate(p0);
+        false
+    }
+
+    /// Recognises the chain entered from junction `j` at interior node `w` (see
+    /// [`Ladder`]): interior nodes, each with one train, to the reference, walked along
+    /// the conductors up to the next junction. Appends it (nodes marked visited) and
+    /// returns true, or returns false with nothing changed. Like a ladder, a chain
+    /// depends only on the incidences of its own nodes and whether its ends are
+    /// junctions, which `patch_ladders` relies on.
+    fn chain_from(&mut self, topo: &Topology, j: usize, w: usize, entry: u32) -> bool {
+        let r = topo.reference as u32;
+        let other = |e: u32, x: u32| {
+            let [a, b] = topo.two[e as usize];
+            if a == x { b } else { a }
+        };
+        let on_chain = |this: &Self, x: u32| {
+            let nx = &this.node[x as usize];
+            !nx.junction && !this.visited[x as usize] && nx.tdeg == 1 && other(nx.te, x) == r
+        };
+        let (w32, j32) = (w as u32, j as u32);
+        if !on_chain(self, w32) {
+            return false;
+        }
+        let [b0, b1] = self.node[w].be;
+        let ex = match (other(b0, w32) == j32, other(b1, w32) == j32) {
+            (true, false) => b0,
+            (false, true) => b1,
+            _ => return false,
+        };
+        let p0 = self.pairs.len();
+        let (mut x, mut ex) = (w32, ex);
+        loop {
+            self.pairs.push(Pair {
+                nodes: [x, x],
+                gc: ex,
+                gr: NONE,
+                t: self.node[x as usize].te,
+            });
+            self.visited[x as usize] = true;
+            let be = self.node[x as usize].be;
+            let nex = if be[0] == ex { be[1] } else { be[0] };
+            let nx = other(nex, x);
+            if self.node[nx as usize].junction {
+                self.ladders.push(Ladder {
+                    p0: p0 as u32,
+                    n: (self.pairs.len() - p0) as u32,
+                    ends: [j32, r, nx, r],
+                    close: [nex, NONE],
+                    entry,
+                    chain: true,
+                });
+                return true;
+            }
+            // `on_chain` refuses visited nodes: no cycles.
+            if !on_chain(self, nx) {
+                break;
+            }
+            (x, ex) = (nx, nex);
+        }
+        for p in &self.pairs[p0..] {
+            self.visited[p.nodes[0] as usize] = false;
         }
         self.pairs.truncate(p0);
         false
@@ -1514,27 +1598,32 @@ impl StructuredLu {
 
     /// Number of unknowns of the analysed system.
     pub fn unknowns(&self) -> usize {
-        self.var.len() + 2 * self.pairs.len()
+        self.var.len() + self.ladder_unknowns()
     }
 
     /// Off-diagonal entries of the stored upper factor (a ladder pair stores two 2x2
-    /// blocks: to its successor and to its first junctions).
+    /// blocks: to its successor and to its first junctions; a chain node two entries).
     pub fn fill_entries(&self) -> usize {
         let scalar = if self.env_ok {
             self.env_row[self.var.len()] as usize - self.var.len()
         } else {
             self.nbr_slot.len()
         };
-        scalar + 8 * self.pairs.len()
+        let swept: usize = self
+            .ladders
+            .iter()
+            .map(|l| l.n as usize * if l.chain { 2 } else { 8 })
+            .sum();
+        scalar + swept
     }
 
-    /// Unknowns eliminated in ladder sweeps.
+    /// Unknowns eliminated in ladder (and chain) sweeps.
     pub fn ladder_unknowns(&self) -> usize {
-        2 * self.pairs.len()
+        self.ladders.iter().map(|l| l.n as usize * l.width()).sum()
     }
 
     /// Largest number of fill neighbours of one pivot (5 in a ladder: the partner, the
-    /// next pair and the two first junctions).
+    /// next pair and the two first junctions; 2 in a chain: the next node and A).
     pub fn max_fill_degree(&self) -> usize {
         let widths = |off: &[u32], diag: u32| {
             off.windows(2)
@@ -1547,11 +1636,13 @@ impl StructuredLu {
         } else {
             widths(&self.nbr_off, 0)
         };
-        if self.pairs.is_empty() {
-            scalar
-        } else {
-            scalar.max(5)
-        }
+        let swept = self
+            .ladders
+            .iter()
+            .map(|l| if l.chain { 2 } else { 5 })
+            .max()
+            .unwrap_or(0);
+        scalar.max(swept)
     }
 
     /// Factors the analysed matrix with element conductances `g` (see [`Topology`])
@@ -2218,6 +2309,9 @@ fn ladder_forward(
     pr: &mut [PairRhs],
     b: &mut [f64],
 ) -> Result<LadderSchur, NeedPivoting> {
+    if l.chain {
+        return chain_forward(l, pairs, reference, g, leak, pf, pr, b);
+    }
     let p0 = l.p0 as usize;
     let n = l.n as usize;
     let pairs = &pairs[p0..p0 + n];
@@ -2302,6 +2396,75 @@ fn ladder_forward(
     })
 }
 
+/// [`ladder_forward`] of a chain (see [`Ladder`]): the same sweep with 1x1 blocks, a
+/// tridiagonal (Thomas) elimination whose coupling to A is carried along. Node k:
+/// `z_k = v_k - w_k z_A + h_k z_{k+1}`, with `w = s / m`, `h = g_next / m`, `v = b / m`
+/// (`m` the pivot after the fill from node k - 1, `s` its coupling to A). It leaves
+/// the Schur complement on (A, B) in the contact-side slots of [`LadderSchur`].
+#[allow(clippy::too_many_arguments)]
+fn chain_forward(
+    l: &Ladder,
+    pairs: &[Pair],
+    reference: usize,
+    g: &[f64],
+    leak: f64,
+    pf: &mut [PairFactor],
+    pr: &mut [PairRhs],
+    b: &mut [f64],
+) -> Result<LadderSchur, NeedPivoting> {
+    let p0 = l.p0 as usize;
+    let n = l.n as usize;
+    let pairs = &pairs[p0..p0 + n];
+    let pf = &mut pf[p0..p0 + n];
+    let pr = &mut pr[p0..p0 + n];
+    // Conductor into node 0 from A; the A diagonal starts with its own stamp.
+    let mut gc = g[pairs[0].gc as usize];
+    let (mut q, mut qa) = (gc, 0.0);
+    // Coupling of the current node to A, fill into its diagonal, its rhs increment.
+    let (mut s, mut f, mut bi) = (-gc, 0.0, 0.0);
+    let mut ok = true;
+    for (k, pk) in pairs.iter().enumerate() {
+        let t = g[pk.t as usize];
+        let ngc = match pairs.get(k + 1) {
+            Some(next) => g[next.gc as usize],
+            None => g[l.close[0] as usize],
+        };
+        let m = gc + ngc + t + leak - f;
+        // Against the sum of the magnitudes of its row, as in `ladder_forward`.
+        ok &= m.abs() > PIVOT_THRESHOLD * (s.abs() + ngc.abs());
+        let im = 1.0 / m;
+        // Chain nodes are interior: never the reference.
+        let v = im * (b[pk.nodes[0] as usize] + bi);
+        let (w, h) = (im * s, im * ngc);
+        q -= s * w;
+        qa -= s * v;
+        pf[k] = PairFactor {
+            v: [v, 0.0],
+            w: [w, 0.0, 0.0, 0.0],
+            h: [h, 0.0, 0.0, 0.0],
+        };
+        pr[k] = PairRhs {
+            mi: [im, 0.0, 0.0],
+            s: [s, 0.0, 0.0, 0.0],
+            gn: [ngc, 0.0],
+        };
+        (s, f, bi, gc) = (ngc * w, ngc * h, ngc * v, ngc);
+    }
+    if !(ok && q.is_finite() && s.is_finite() && f.is_finite()) {
+        return Err(NeedPivoting::SmallPivot);
+    }
+    for (x, v) in [(l.ends[0], qa), (l.ends[2], bi)] {
+        if x as usize != reference {
+            b[x as usize] += v;
+        }
+    }
+    // The rail-side entries land on the reference and are dropped.
+    Ok(LadderSchur {
+        diag: [q, 0.0, gc - f, 0.0],
+        off: [0.0, s, 0.0, 0.0, 0.0, 0.0],
+    })
+}
+
 /// The Schur complement a ladder leaves on its end junctions (A contact, A rail,
 /// B contact, B rail): `diag` on the four diagonals, `off[i]` on the symmetric pair of
 /// entries [`LADDER_PAIRS`]`[i]` (A block, A-B coupling: S^T of the last pair over G,
@@ -2354,6 +2517,21 @@ fn ladder_rhs_forward(
     let p0 = l.p0 as usize;
     let n = l.n as usize;
     let (pairs, pr, pf) = (&pairs[p0..p0 + n], &pr[p0..p0 + n], &mut pf[p0..p0 + n]);
+    if l.chain {
+        let (mut qa, mut bi) = (0.0, 0.0);
+        for ((pk, q), fk) in pairs.iter().zip(pr).zip(pf) {
+            let v = q.mi[0] * (b[pk.nodes[0] as usize] + bi);
+            qa -= q.s[0] * v;
+            fk.v[0] = v;
+            bi = q.gn[0] * v;
+        }
+        for (x, v) in [(l.ends[0], qa), (l.ends[2], bi)] {
+            if x as usize != reference {
+                b[x as usize] += v;
+            }
+        }
+        return;
+    }
     let (mut qa1, mut qa2, mut bi1, mut bi2) = (0.0, 0.0, 0.0, 0.0);
     for ((pk, q), fk) in pairs.iter().zip(pr).zip(pf) {
         let [i11, i12, i22] = q.mi;
@@ -2383,6 +2561,14 @@ fn ladder_backward(l: &Ladder, pairs: &[Pair], pf: &[PairFactor], b: &mut [f64])
     let n = l.n as usize;
     // The reference entry of b is 0.
     let [ac, ar, bc, br] = l.ends.map(|x| b[x as usize]);
+    if l.chain {
+        let mut z = bc;
+        for (q, p) in pf[p0..p0 + n].iter().zip(&pairs[p0..p0 + n]).rev() {
+            z = q.v[0] - q.w[0] * ac + q.h[0] * z;
+            b[p.nodes[0] as usize] = z;
+        }
+        return;
+    }
     let (mut z1, mut z2) = (bc, br);
     for k in (0..n).rev() {
         let q = &pf[p0 + k];
@@ -2767,6 +2953,13 @@ mod tests {
         fn solve_factored_matches_on_lines(seed in any::<u64>()) {
             check_solve_factored_both(random_line_system(seed), seed);
         }
+
+        /// The same on random ideal-return lines (chain sweeps): factorisation and solve
+        /// match the dense LU.
+        #[test]
+        fn chains_match_dense_lu(seed in any::<u64>()) {
+            check_solve_factored_both(random_ideal_return_line(seed), seed);
+        }
     }
 
     /// Without a valid factorisation of the current analysis there is nothing to solve
@@ -3045,7 +3238,22 @@ mod tests {
                 gb.push(r.range(30.0, 2000.0));
             }
         }
-        for m in &mid_rail {
+        let subs = (0..ns as u32).map(|s| [2 * s, 2 * s + 1]).collect();
+        finish_random_line(t, &mid_rail, (trains, subs), (gb, gt), &mut r)
+    }
+
+    /// The end of a random line: `t` holds its conductors (conductances `gb`); a
+    /// cross-bond (100 to 1000 S) between the two nodes of each `bonds` entry with
+    /// both set, with probability 0.3; then the trains (free elements, slopes `gt`)
+    /// and the substations (10 to 100 S), and a random right-hand side.
+    fn finish_random_line(
+        mut t: Topology,
+        bonds: &[[u32; 2]],
+        (trains, subs): (Vec<[u32; 2]>, Vec<[u32; 2]>),
+        (mut gb, gt): (Vec<f64>, Vec<f64>),
+        r: &mut Rng,
+    ) -> (Topology, Vec<f64>, Vec<f64>) {
+        for m in bonds {
             if m[0] != u32::MAX && m[1] != u32::MAX && r.unit() < 0.3 {
                 t.two.push([m[0], m[1]]);
                 gb.push(r.range(100.0, 1000.0));
@@ -3055,9 +3263,8 @@ mod tests {
         t.free.0 = t.two.len();
         t.two.extend(trains);
         t.free.1 = t.two.len();
-        for s in 0..ns as u32 {
-            t.two.push([2 * s, 2 * s + 1]);
-        }
+        let ns = subs.len();
+        t.two.extend(subs);
         let mut g = gb;
         g.extend(gt);
         g.extend((0..ns).map(|_| r.range(10.0, 100.0)));
@@ -3100,6 +3307,139 @@ mod tests {
         );
     }
 
+    /// Double-track line with an ideal return (the rails merged into the reference,
+    /// node 0): substation busbars 1..=sections + 1 joining both tracks' contact lines,
+    /// `per` trains per track and section, each one contact node with its train to the
+    /// reference.
+    fn ideal_return_line(sections: usize, per: usize) -> Topology {
+        let ns = sections + 1;
+        let mut t = Topology {
+            node_count: 1 + ns,
+            reference: 0,
+            ..Default::default()
+        };
+        let mut trains = Vec::new();
+        for _track in 0..2 {
+            for s in 1..=sections as u32 {
+                let mut c = s;
+                for _ in 0..per {
+                    let tc = t.node_count as u32;
+                    t.node_count += 1;
+                    t.two.push([c, tc]);
+                    trains.push([tc, 0]);
+                    c = tc;
+                }
+                t.two.push([c, s + 1]);
+            }
+        }
+        t.branches = t.two.len();
+        t.free.0 = t.two.len();
+        t.two.extend(trains);
+        t.free.1 = t.two.len();
+        t.two.extend((1..=ns as u32).map(|s| [s, 0]));
+        t
+    }
+
+    /// Regression (perf18's side finding): with an ideal return every train was a
+    /// scalar step of the junction level, whose envelope grew with the trains per
+    /// section (fill degree 12 at 40 trains on 20 km, 28 at 100) until it no longer fit
+    /// and every factorisation fell back to the general LU (400 trains). As chains
+    /// they are swept like ladders: the fill per node stays bounded.
+    #[test]
+    fn ideal_return_trains_are_swept_as_chains() {
+        for (sections, per) in [(8, 1), (8, 3), (8, 25), (6, 34), (40, 3), (200, 3)] {
+            let t = ideal_return_line(sections, per);
+            let mut lu = StructuredLu::default();
+            lu.analyse(&t).unwrap();
+            assert!(lu.env_ok);
+            assert_eq!(lu.unknowns(), t.node_count - 1);
+            assert_eq!(lu.ladder_unknowns(), 2 * sections * per);
+            assert!(lu.max_fill_degree() <= 4, "{sections} x {per}");
+            assert!(lu.fill_entries() <= 3 * lu.unknowns(), "{sections} x {per}");
+            // Contact segments of 20 S, trains at -1.5 S, substations of 33 S.
+            let mut g = vec![20.0; t.two.len()];
+            g[t.free.0..t.free.1].fill(-1.5);
+            g[t.free.1..].fill(33.0);
+            let rhs: Vec<f64> = (0..t.node_count).map(|i| (i % 7) as f64 - 3.0).collect();
+            if t.node_count <= 500 {
+                assert!(check_against_dense(&t, &g, 1e-8, &rhs));
+                assert!(check_solve_factored(&t, &g, 1e-8, &rhs, sections as u64));
+            } else {
+                let mut x = rhs.clone();
+                x[t.reference] = 0.0;
+                lu.factor_solve(&g, 1e-8, &mut x).unwrap();
+                assert!(x.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    /// Random ideal-return lines: random trains per track and section (0 to 5), random
+    /// conductances and train slopes of either sign; sometimes a cross-bond between the
+    /// two contact lines in a section (its nodes become junctions), sometimes two trains
+    /// at one node or a train to a busbar instead of the reference (the chain breaks
+    /// there: those sections go node by node).
+    #[allow(clippy::needless_range_loop)]
+    fn random_ideal_return_line(seed: u64) -> (Topology, Vec<f64>, Vec<f64>) {
+        let mut r = Rng(seed | 1);
+        let sections = 1 + r.below(6);
+        let ns = sections + 1;
+        let mut t = Topology {
+            node_count: 1 + ns,
+            reference: 0,
+            ..Default::default()
+        };
+        let (mut gb, mut trains, mut gt) = (Vec::new(), Vec::new(), Vec::new());
+        let mut mid = vec![[u32::MAX; 2]; sections];
+        for track in 0..2 {
+            for s in 1..=sections as u32 {
+                let mut c = s;
+                let per = r.below(6);
+                for k in 0..per {
+                    let tc = t.node_count as u32;
+                    t.node_count += 1;
+                    t.two.push([c, tc]);
+                    gb.push(r.range(5.0, 200.0));
+                    let to = if r.unit() < 0.05 { s } else { 0 };
+                    trains.push([tc, to]);
+                    gt.push(r.range(-3.0, 2.0));
+                    if r.unit() < 0.05 {
+                        trains.push([0, tc]);
+                        gt.push(r.range(-3.0, 2.0));
+                    }
+                    if k == per / 2 {
+                        mid[s as usize - 1][track] = tc;
+                    }
+                    c = tc;
+                }
+                t.two.push([c, s + 1]);
+                gb.push(r.range(5.0, 200.0));
+            }
+        }
+        let subs = (1..=ns as u32).map(|s| [s, 0]).collect();
+        finish_random_line(t, &mid, (trains, subs), (gb, gt), &mut r)
+    }
+
+    /// Random ideal-return lines are eliminated mostly by chain sweeps.
+    #[test]
+    fn random_ideal_return_lines_use_chains() {
+        let (mut ok, mut swept, mut total) = (0, 0, 0);
+        for seed in 0..300 {
+            let (t, g, rhs) = random_ideal_return_line(seed);
+            ok += usize::from(check_against_dense(&t, &g, 1e-8, &rhs));
+            let mut lu = StructuredLu::default();
+            lu.analyse(&t).unwrap();
+            assert!(lu.env_ok);
+            assert!(lu.ladders.iter().all(|l| l.chain));
+            swept += lu.ladder_unknowns();
+            total += lu.unknowns();
+        }
+        assert!(ok >= 270, "{ok} of 300 solved without pivoting");
+        assert!(
+            swept * 10 >= total * 5,
+            "{swept} of {total} unknowns in chains"
+        );
+    }
+
     /// Everything an analysis computes (incidences, ladders, the junction level's key,
     /// order, front and envelope), for comparing two analyses of one topology.
     fn analysis_dump(lu: &StructuredLu) -> String {
@@ -3128,10 +3468,10 @@ mod tests {
         let dump = analysis_dump;
         let mut seq = StructuredLu::default();
         for seed in 0..60u64 {
-            let t = if seed % 3 == 0 {
-                random_system(seed).0
-            } else {
-                random_line_system(seed).0
+            let t = match seed % 4 {
+                0 => random_system(seed).0,
+                1 => random_ideal_return_line(seed).0,
+                _ => random_line_system(seed).0,
             };
             let r1 = seq.analyse(&t);
             let mut fresh = StructuredLu::default();
@@ -3144,11 +3484,12 @@ mod tests {
     /// A double-track line with trains that move between steps, as the supply
     /// assembles it: fixed points (substations shared by both tracks, sometimes a rail
     /// cross-bond between the tracks in a section), trains in chainage order on each
-    /// chain, some running past others or wrapping round to the start; now and then a
-    /// train's rail side is the reference (a chain, not a ladder), now and then a train
-    /// stands exactly at a fixed point (the chain passes it as a zero-length segment).
+    /// chain, some running past others or wrapping round to the start; a train's rail
+    /// side is the reference with probability `to_reference` (a chain of single nodes
+    /// where all of a section's trains on a track are so), now and then a train stands
+    /// exactly at a fixed point (the chain passes it as a zero-length segment).
     /// Trains keep their node numbers, so only conductors change from step to step.
-    fn moving_line(seed: u64, step: usize) -> Topology {
+    fn moving_line(seed: u64, step: usize, to_reference: f64) -> Topology {
         let mut r = Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
         let sections = 1 + r.below(5);
         let ns = sections + 1;
@@ -3191,7 +3532,7 @@ mod tests {
             let track = k % 2;
             let x0 = r.range(0.0, length);
             let v = r.range(0.002, 0.08) * if track == 0 { 1.0 } else { -1.0 };
-            let to_reference = r.unit() < 0.05;
+            let to_reference = r.unit() < to_reference;
             let at_point = r.unit() < 0.05;
             let x = if at_point {
                 (x0 + v * step as f64).rem_euclid(length).round()
@@ -3228,12 +3569,37 @@ mod tests {
     /// factorisation, bit for bit.
     #[test]
     fn patched_analysis_equals_a_fresh_one_as_trains_move() {
+        let (patches, level_keys, analyses) = patched_equals_fresh(0.05);
+        // Most re-analyses patch (941 of 1,426 when written; the others change more
+        // conductors than a patch is worth on these small lines), some with only the
+        // ladders' ends to rewrite in the junction level's key (356: these trains empty
+        // and fill sections often).
+        assert!(patches * 2 > analyses, "{patches} of {analyses} patched");
+        assert!(
+            level_keys * 3 > patches,
+            "{level_keys} of {patches} patched keys"
+        );
+    }
+
+    /// The same with nine trains in ten returning to the reference: the patched
+    /// analysis also redoes the chains (see [`Ladder`]) near the changes exactly.
+    #[test]
+    fn patched_analysis_equals_a_fresh_one_with_ideal_returns() {
+        let (patches, _, analyses) = patched_equals_fresh(0.9);
+        assert!(patches * 2 > analyses, "{patches} of {analyses} patched");
+    }
+
+    /// Runs of [`moving_line`]: each analysis of a sequence equals a
+    /// fresh one, factorisation included, bit for bit. Returns the patches, the
+    /// patched junction-level keys and the analyses.
+    fn patched_equals_fresh(to_reference: f64) -> (u64, u64, u64) {
         let dump = analysis_dump;
         let (mut patches, mut level_keys, mut analyses) = (0, 0, 0);
+        let mut chains = 0;
         for seed in 0..40u64 {
             let mut seq = StructuredLu::default();
             for step in 0..120 {
-                let t = moving_line(seed, step);
+                let t = moving_line(seed, step, to_reference);
                 let (before, keys) = (seq.ladder_patches, seq.level_keys_patched);
                 let r1 = seq.analyse(&t);
                 let mut fresh = StructuredLu::default();
@@ -3249,6 +3615,7 @@ mod tests {
                 assert_eq!(dump(&seq), dump(&fresh), "seed {seed} step {step}");
                 patches += seq.ladder_patches - before;
                 level_keys += seq.level_keys_patched - keys;
+                chains += seq.ladders.iter().filter(|l| l.chain).count();
                 if r1.is_ok() {
                     let mut g = Rng(seed * 1000 + step as u64 + 1);
                     let gv: Vec<f64> = (0..t.two.len()).map(|_| g.range(1.0, 50.0)).collect();
@@ -3263,15 +3630,10 @@ mod tests {
             }
             analyses += seq.analyses;
         }
-        // Most re-analyses patch (941 of 1,426 when written; the others change more
-        // conductors than a patch is worth on these small lines), some with only the
-        // ladders' ends to rewrite in the junction level's key (356: these trains empty
-        // and fill sections often).
-        assert!(patches * 2 > analyses, "{patches} of {analyses} patched");
-        assert!(
-            level_keys * 3 > patches,
-            "{level_keys} of {patches} patched keys"
-        );
+        if to_reference > 0.5 {
+            assert!(chains > 1000, "{chains} chains");
+        }
+        (patches, level_keys, analyses)
     }
 
     /// The junction levels kept for later analyses (`level_cache`): an analysis that

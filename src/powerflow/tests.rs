@@ -1092,33 +1092,65 @@ fn converter_power_limit() {
 /// the rails bonded there; train k on track k % 2 at `xs[k]` km with its own contact and
 /// rail node.
 fn double_track(length_km: f64, xs: &[f64], powers: &[f64]) -> (Network, Vec<TrainInjection>) {
+    double_track_with(length_km, xs, powers, false)
+}
+
+/// [`double_track`], or with `ideal_return` the same line with its rails merged into
+/// the reference (node 0; busbar s is node 1 + s, train k's contact node 1 + ns + k) and
+/// their resistance added to the contact line's: one node per train.
+fn double_track_with(
+    length_km: f64,
+    xs: &[f64],
+    powers: &[f64],
+    ideal_return: bool,
+) -> (Network, Vec<TrainInjection>) {
     let ns = (length_km / 2.5).round() as usize + 1;
     let spacing = length_km / (ns - 1) as f64;
-    let mut net = Network::new(2 * ns + 2 * xs.len(), 1);
+    // (contact, rail) nodes of substation s and of train k; the reference.
+    let sub = |s: usize| {
+        if ideal_return {
+            (1 + s, 0)
+        } else {
+            (2 * s, 2 * s + 1)
+        }
+    };
+    let tn = |k: usize| {
+        if ideal_return {
+            (1 + ns + k, 0)
+        } else {
+            (2 * ns + 2 * k, 2 * ns + 2 * k + 1)
+        }
+    };
+    let (nodes, reference, contact_ohm_km) = if ideal_return {
+        (1 + ns + xs.len(), 0, 0.115)
+    } else {
+        (2 * ns + 2 * xs.len(), 1, 0.1)
+    };
+    let mut net = Network::new(nodes, reference);
     for s in 0..ns {
-        net.add_substation(format!("SS{s}"), 2 * s, 2 * s + 1, diode());
+        net.add_substation(format!("SS{s}"), sub(s).0, sub(s).1, diode());
     }
     for track in 0..2 {
-        let mut along: Vec<(f64, usize, usize)> = (0..ns)
-            .map(|s| (s as f64 * spacing, 2 * s, 2 * s + 1))
-            .collect();
+        let mut along: Vec<(f64, (usize, usize))> =
+            (0..ns).map(|s| (s as f64 * spacing, sub(s))).collect();
         for (k, &x) in xs.iter().enumerate() {
             if k % 2 == track {
-                along.push((x, 2 * ns + 2 * k, 2 * ns + 2 * k + 1));
+                along.push((x, tn(k)));
             }
         }
         along.sort_by(|a, b| a.0.total_cmp(&b.0));
         for w in along.windows(2) {
             let dx = (w[1].0 - w[0].0).max(1e-3);
-            net.add_branch(w[0].1, w[1].1, 0.1 * dx);
-            net.add_branch(w[0].2, w[1].2, 0.015 * dx);
+            net.add_branch(w[0].1.0, w[1].1.0, contact_ohm_km * dx);
+            if !ideal_return {
+                net.add_branch(w[0].1.1, w[1].1.1, 0.015 * dx);
+            }
         }
     }
-    let trains = xs
+    let trains = powers
         .iter()
-        .zip(powers)
         .enumerate()
-        .map(|(k, (_, &p))| train(2 * ns + 2 * k, 2 * ns + 2 * k + 1, p, nominal()))
+        .map(|(k, &p)| train(tn(k).0, tn(k).1, p, nominal()))
         .collect();
     (net, trains)
 }
@@ -1252,12 +1284,29 @@ fn residual_from_the_step_agrees_with_direct_evaluation() {
 }
 
 /// A simulated sequence on a double-track line: the structured solver, reused through
+/// Solves step `step` (`net`, `trains`) afresh with the dense LU, checks that `s` has
+/// its node voltages (to 1e-6, relative above 1 V) and returns it.
+fn assert_matches_fresh_dense(
+    net: &Network,
+    trains: &[TrainInjection],
+    s: &PowerFlowSolution,
+    step: usize,
+) -> PowerFlowSolution {
+    let d = solve(net, trains, &params(LinearSolverKind::Dense), None).unwrap();
+    for (a, b) in s.node_voltages_v.iter().zip(&d.node_voltages_v) {
+        assert!(
+            (a - b).abs() <= 1e-6 * a.abs().max(1.0),
+            "step {step}: {a} vs {b}"
+        );
+    }
+    d
+}
+
 /// `solve_into` with two alternating solutions, agrees with fresh dense solves at every
 /// step, never falls back to the pivoted LU, and re-analyses only changed patterns.
 #[test]
 fn structured_solve_into_sequence_matches_dense() {
     let mut solver = PowerFlowSolver::new(SolverParameters::default());
-    let pd = params(LinearSolverKind::Dense);
     let (mut prev, mut next) = (PowerFlowSolution::default(), PowerFlowSolution::default());
     let (x0, v) = moving_trains(16);
     let mut patterns = std::collections::HashSet::new();
@@ -1272,13 +1321,7 @@ fn structured_solve_into_sequence_matches_dense() {
         assert!(analysed <= 1 && (analysed == 1 || !new_pattern || step == 0));
         assert_eq!(next.linear_solver, LinearSolverKind::Structured);
         check_solution(&net, &trains, &next, solver.params());
-        let d = solve(&net, &trains, &pd, None).unwrap();
-        for (a, b) in next.node_voltages_v.iter().zip(&d.node_voltages_v) {
-            assert!(
-                (a - b).abs() <= 1e-6 * a.abs().max(1.0),
-                "step {step}: {a} vs {b}"
-            );
-        }
+        let d = assert_matches_fresh_dense(&net, &trains, &next, step);
         assert_eq!(next.substations.len(), d.substations.len());
         for (a, b) in next.substations.iter().zip(&d.substations) {
             assert_eq!(a.id, b.id);
@@ -1287,6 +1330,47 @@ fn structured_solve_into_sequence_matches_dense() {
         std::mem::swap(&mut prev, &mut next);
     }
     assert_eq!(solver.linear_fallbacks(), 0);
+}
+
+/// Regression (perf18's side finding): on a line whose trains return to the reference
+/// (one node per train) the structured LU put every train in its junction level, whose
+/// envelope grew with the trains until, at 400 trains on 20 km, every factorisation
+/// fell back to the pivoted LU. The trains between two substations are now swept as a
+/// chain: the moving trains' warm-started sequence solves on the structured LU at every
+/// step, never falls back, and agrees with fresh dense solves.
+#[test]
+fn ideal_return_trains_never_fall_back_to_pivoted_lu() {
+    let n = 400;
+    let mut g = Rng(11);
+    let x0: Vec<f64> = (0..n).map(|_| g.range(0.0, 20.0)).collect();
+    let v: Vec<f64> = (0..n).map(|_| g.range(0.01, 0.03)).collect();
+    let mut solver = PowerFlowSolver::new(SolverParameters::default());
+    let (mut prev, mut next) = (PowerFlowSolution::default(), PowerFlowSolution::default());
+    for step in 0..6 {
+        let t = step as f64;
+        let xs: Vec<f64> = (0..n)
+            .map(|k| (x0[k] + if k % 2 == 0 { v[k] * t } else { -v[k] * t }).rem_euclid(20.0))
+            .collect();
+        // 0.1 MW each on average (40 MW on the line), some regenerating.
+        let powers: Vec<f64> = (0..n)
+            .map(|k| 0.1e6 + 0.3e6 * (0.05 * t + k as f64).sin())
+            .collect();
+        let (net, trains) = double_track_with(20.0, &xs, &powers, true);
+        let warm = (step > 0).then_some(prev.node_voltages_v.as_slice());
+        solver.solve_into(&net, &trains, warm, &mut next).unwrap();
+        assert_eq!(
+            next.linear_solver,
+            LinearSolverKind::Structured,
+            "step {step}"
+        );
+        check_solution(&net, &trains, &next, solver.params());
+        assert_matches_fresh_dense(&net, &trains, &next, step);
+        std::mem::swap(&mut prev, &mut next);
+    }
+    assert_eq!(solver.linear_fallbacks(), 0);
+    let shape = solver.structured_shape();
+    assert_eq!(shape.ladder_unknowns, n);
+    assert!(shape.max_fill_degree <= 6, "{shape:?}");
 }
 
 /// `solve_into` leaves its output untouched on error and gives the same solution as
