@@ -2402,6 +2402,8 @@ fn ladder_forward(
 /// (`m` the pivot after the fill from node k - 1, `s` its coupling to A). It leaves
 /// the Schur complement on (A, B) in the contact-side slots of [`LadderSchur`].
 #[allow(clippy::too_many_arguments)]
+#[cold]
+#[inline(never)]
 fn chain_forward(
     l: &Ladder,
     pairs: &[Pair],
@@ -2518,19 +2520,7 @@ fn ladder_rhs_forward(
     let n = l.n as usize;
     let (pairs, pr, pf) = (&pairs[p0..p0 + n], &pr[p0..p0 + n], &mut pf[p0..p0 + n]);
     if l.chain {
-        let (mut qa, mut bi) = (0.0, 0.0);
-        for ((pk, q), fk) in pairs.iter().zip(pr).zip(pf) {
-            let v = q.mi[0] * (b[pk.nodes[0] as usize] + bi);
-            qa -= q.s[0] * v;
-            fk.v[0] = v;
-            bi = q.gn[0] * v;
-        }
-        for (x, v) in [(l.ends[0], qa), (l.ends[2], bi)] {
-            if x as usize != reference {
-                b[x as usize] += v;
-            }
-        }
-        return;
+        return chain_rhs_forward(l, pairs, reference, pr, pf, b);
     }
     let (mut qa1, mut qa2, mut bi1, mut bi2) = (0.0, 0.0, 0.0, 0.0);
     for ((pk, q), fk) in pairs.iter().zip(pr).zip(pf) {
@@ -2554,21 +2544,55 @@ fn ladder_rhs_forward(
     add(l.ends[3], bi2);
 }
 
+/// [`ladder_rhs_forward`] of a chain (see [`chain_forward`]). Cold and out of line, as
+/// [`chain_forward`] and [`chain_backward`]: the ladders' sweeps keep their code.
+#[cold]
+#[inline(never)]
+fn chain_rhs_forward(
+    l: &Ladder,
+    pairs: &[Pair],
+    reference: usize,
+    pr: &[PairRhs],
+    pf: &mut [PairFactor],
+    b: &mut [f64],
+) {
+    let (mut qa, mut bi) = (0.0, 0.0);
+    for ((pk, q), fk) in pairs.iter().zip(pr).zip(pf) {
+        let v = q.mi[0] * (b[pk.nodes[0] as usize] + bi);
+        qa -= q.s[0] * v;
+        fk.v[0] = v;
+        bi = q.gn[0] * v;
+    }
+    for (x, v) in [(l.ends[0], qa), (l.ends[2], bi)] {
+        if x as usize != reference {
+            b[x as usize] += v;
+        }
+    }
+}
+
+/// Back substitution of a chain (see [`chain_forward`]), from the B end.
+#[cold]
+#[inline(never)]
+fn chain_backward(l: &Ladder, pairs: &[Pair], pf: &[PairFactor], b: &mut [f64]) {
+    let (p0, n) = (l.p0 as usize, l.n as usize);
+    // The reference entry of b is 0.
+    let (ac, mut z) = (b[l.ends[0] as usize], b[l.ends[2] as usize]);
+    for (q, p) in pf[p0..p0 + n].iter().zip(&pairs[p0..p0 + n]).rev() {
+        z = q.v[0] - q.w[0] * ac + q.h[0] * z;
+        b[p.nodes[0] as usize] = z;
+    }
+}
+
 /// Back substitution of a ladder, from the B end, once its end junctions are solved.
 #[inline]
 fn ladder_backward(l: &Ladder, pairs: &[Pair], pf: &[PairFactor], b: &mut [f64]) {
     let p0 = l.p0 as usize;
     let n = l.n as usize;
+    if l.chain {
+        return chain_backward(l, pairs, pf, b);
+    }
     // The reference entry of b is 0.
     let [ac, ar, bc, br] = l.ends.map(|x| b[x as usize]);
-    if l.chain {
-        let mut z = bc;
-        for (q, p) in pf[p0..p0 + n].iter().zip(&pairs[p0..p0 + n]).rev() {
-            z = q.v[0] - q.w[0] * ac + q.h[0] * z;
-            b[p.nodes[0] as usize] = z;
-        }
-        return;
-    }
     let (mut z1, mut z2) = (bc, br);
     for k in (0..n).rev() {
         let q = &pf[p0 + k];
