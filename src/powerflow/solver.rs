@@ -1318,7 +1318,8 @@ pub struct PowerFlowSolver {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StructuredShape {
     pub unknowns: usize,
-    /// Unknowns eliminated in ladder sweeps (train nodes between two junctions).
+    /// Unknowns eliminated in ladder and chain sweeps (train nodes between two
+    /// junctions; a chain: trains that return to the reference, one node each).
     pub ladder_unknowns: usize,
     /// Off-diagonal entries of the stored upper factor.
     pub factor_entries: usize,
