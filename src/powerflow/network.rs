@@ -321,7 +321,7 @@ impl Network {
         // one over the trains; the detailed checks below, which name the first
         // offending element, run only when something is wrong.
         let branches_ok = branches_ok(&self.branches, n);
-        let trains_ok = trains.iter().fold(true, |ok, t| ok & train_ok(t, n));
+        let trains_ok = trains_ok(trains, n);
         for (k, b) in self.branches.iter().enumerate().filter(|_| !branches_ok) {
             node(&|| format!("branch {k} from"), b.from)?;
             node(&|| format!("branch {k} to"), b.to)?;
@@ -474,9 +474,42 @@ fn branches_ok(branches: &[Branch], n: usize) -> bool {
     branches.is_empty() || (max_node < n && max_r < f64::MAX.to_bits())
 }
 
-/// The conditions of [`Network::validate`] on one train, evaluated without branches.
-fn train_ok(t: &TrainInjection, n: usize) -> bool {
-    let l = &t.limits;
+/// The conditions of [`Network::validate`] on every train. The limits are checked once
+/// per run of trains with bit-identical limits (in a simulation the trains of one stock
+/// share theirs, 60 of the 84 instructions per train), the rest per train, without
+/// branches.
+fn trains_ok(trains: &[TrainInjection], n: usize) -> bool {
+    // Limits equal to the last train's were checked with it (if they failed, so has
+    // the fold).
+    let mut last: Option<[u64; 5]> = None;
+    trains.iter().fold(true, |ok, t| {
+        let bits = limit_bits(&t.limits);
+        let limits_ok = last == Some(bits) || limits_ok(&t.limits);
+        last = Some(bits);
+        ok & limits_ok & injection_ok(t, n)
+    })
+}
+
+fn limit_bits(l: &TrainElectricalLimits) -> [u64; 5] {
+    [
+        l.traction_full_v.to_bits(),
+        l.traction_zero_v.to_bits(),
+        l.max_traction_current_a.to_bits(),
+        l.regen_curtail_start_v.to_bits(),
+        l.regen_curtail_end_v.to_bits(),
+    ]
+}
+
+/// The nodes and demand of one train (see [`Network::validate`]).
+fn injection_ok(t: &TrainInjection, n: usize) -> bool {
+    (t.pos_node < n)
+        & (t.neg_node < n)
+        & ((t.pos_node != t.neg_node) | (t.requested_power_w == 0.0))
+        & t.requested_power_w.is_finite()
+}
+
+/// The conditions of [`Network::validate`] on one train's limits, without branches.
+fn limits_ok(l: &TrainElectricalLimits) -> bool {
     let derating_ok = ((l.traction_zero_v == 0.0) & (l.traction_full_v == 0.0))
         | (l.traction_zero_v.is_finite()
             & (l.traction_zero_v >= 0.0)
@@ -488,11 +521,5 @@ fn train_ok(t: &TrainInjection, n: usize) -> bool {
             & (l.regen_curtail_start_v > 0.0)
             & l.regen_curtail_end_v.is_finite()
             & (l.regen_curtail_end_v > l.regen_curtail_start_v));
-    (t.pos_node < n)
-        & (t.neg_node < n)
-        & ((t.pos_node != t.neg_node) | (t.requested_power_w == 0.0))
-        & t.requested_power_w.is_finite()
-        & derating_ok
-        & (l.max_traction_current_a > 0.0)
-        & curtail_ok
+    derating_ok & (l.max_traction_current_a > 0.0) & curtail_ok
 }

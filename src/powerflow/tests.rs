@@ -628,6 +628,57 @@ fn branch_checks_reject_exactly_the_bad_resistances_and_nodes() {
     ));
 }
 
+/// `Network::validate` checks a train's limits only when they differ from the last
+/// train's: a bad train is still named wherever it stands, also when its limits differ
+/// from the good train before it in one field only (each of the five).
+#[test]
+fn train_checks_reject_bad_limits_after_good_trains_with_the_same_or_other_limits() {
+    let (net, _) = line(diode(), &[1.0]);
+    let good = nominal();
+    let other = good.with_max_traction_current_a(2500.0);
+    let no_derating = TrainElectricalLimits {
+        traction_full_v: 0.0,
+        traction_zero_v: 0.0,
+        ..good
+    };
+    let bads = [
+        TrainElectricalLimits {
+            traction_full_v: good.traction_zero_v,
+            ..good
+        },
+        TrainElectricalLimits {
+            traction_zero_v: good.traction_full_v,
+            ..good
+        },
+        TrainElectricalLimits {
+            max_traction_current_a: 0.0,
+            ..good
+        },
+        TrainElectricalLimits {
+            regen_curtail_start_v: f64::NAN,
+            ..good
+        },
+        TrainElectricalLimits {
+            regen_curtail_end_v: good.regen_curtail_start_v,
+            ..good
+        },
+    ];
+    let mixed = [good, good, other, no_derating, other, good];
+    let trains: Vec<_> = mixed.iter().map(|&l| train(2, 0, 1e6, l)).collect();
+    assert!(net.validate(&trains).is_ok());
+    for bad in bads {
+        for at in 0..=mixed.len() {
+            let mut trains = trains.clone();
+            trains.insert(at, train(2, 0, 1e6, bad));
+            assert!(
+                matches!(net.validate(&trains),
+                    Err(PowerFlowError::InvalidParameter { ref what, .. }) if *what == format!("train {at}")),
+                "{bad:?} at {at}"
+            );
+        }
+    }
+}
+
 /// Random meshed network: node 0 = reference, rail nodes 1..=nr (a tree to the
 /// reference), positive nodes above (a tree plus extra mesh branches), 1-3 substations
 /// (diode or reversible), 0-7 trains between -3 and +4 MW; in 30 % of the cases an
