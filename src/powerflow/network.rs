@@ -481,23 +481,23 @@ fn branches_ok(branches: &[Branch], n: usize) -> bool {
 fn trains_ok(trains: &[TrainInjection], n: usize) -> bool {
     // Limits equal to the last train's were checked with it (if they failed, so has
     // the fold).
-    let mut last: Option<[u64; 5]> = None;
+    let mut last: Option<&TrainElectricalLimits> = None;
     trains.iter().fold(true, |ok, t| {
-        let bits = limit_bits(&t.limits);
-        let limits_ok = last == Some(bits) || limits_ok(&t.limits);
-        last = Some(bits);
+        let limits_ok = last.is_some_and(|l| same_bits(l, &t.limits)) || limits_ok(&t.limits);
+        last = Some(&t.limits);
         ok & limits_ok & injection_ok(t, n)
     })
 }
 
-fn limit_bits(l: &TrainElectricalLimits) -> [u64; 5] {
-    [
-        l.traction_full_v.to_bits(),
-        l.traction_zero_v.to_bits(),
-        l.max_traction_current_a.to_bits(),
-        l.regen_curtail_start_v.to_bits(),
-        l.regen_curtail_end_v.to_bits(),
-    ]
+/// Bit-for-bit equality, without branches (an array `==` calls `memcmp`).
+fn same_bits(a: &TrainElectricalLimits, b: &TrainElectricalLimits) -> bool {
+    let x = |p: f64, q: f64| p.to_bits() ^ q.to_bits();
+    (x(a.traction_full_v, b.traction_full_v)
+        | x(a.traction_zero_v, b.traction_zero_v)
+        | x(a.max_traction_current_a, b.max_traction_current_a)
+        | x(a.regen_curtail_start_v, b.regen_curtail_start_v)
+        | x(a.regen_curtail_end_v, b.regen_curtail_end_v))
+        == 0
 }
 
 /// The nodes and demand of one train (see [`Network::validate`]).
